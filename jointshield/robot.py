@@ -1,0 +1,432 @@
+"""Robots: a Pinocchio model with its joint position, velocity and effort limits.
+
+Three ways in: a URDF (:meth:`Robot.from_urdf`), a model of the installed
+``example-robot-data`` by name (:meth:`Robot.from_example`), or a TOML profile
+(:meth:`Robot.from_profile`, examples in ``robots/``).
+"""
+
+from __future__ import annotations
+
+import os
+import site
+import sys
+import tomllib
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from .errors import ConfigurationError, LimitsError, RobotLoadError, UnknownJointError, UnknownRobotError
+
+Array = NDArray[np.float64]
+
+__all__ = ["EXAMPLE_ROBOTS", "ExampleRobot", "Robot", "example_robot_data_dir", "profiles_dir"]
+
+
+@dataclass(frozen=True)
+class ExampleRobot:
+    """Where an ``example-robot-data`` model lives and which of its joints to lock."""
+
+    urdf: str
+    locked: tuple[str, ...] = ()
+    srdf: str | None = None
+
+
+#: The arm-like models of ``example-robot-data`` that :meth:`Robot.from_example` knows.
+EXAMPLE_ROBOTS: dict[str, ExampleRobot] = {
+    "panda": ExampleRobot(
+        "panda_description/urdf/panda.urdf",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+        "panda_description/srdf/panda.srdf",
+    ),
+    "ur3": ExampleRobot("ur_description/urdf/ur3_robot.urdf"),
+    "ur3_limited": ExampleRobot("ur_description/urdf/ur3_joint_limited_robot.urdf"),
+    "ur5": ExampleRobot("ur_description/urdf/ur5_robot.urdf", srdf="ur_description/srdf/ur5.srdf"),
+    "ur5_limited": ExampleRobot("ur_description/urdf/ur5_joint_limited_robot.urdf"),
+    "ur10": ExampleRobot("ur_description/urdf/ur10_robot.urdf"),
+    "ur10_limited": ExampleRobot("ur_description/urdf/ur10_joint_limited_robot.urdf"),
+    "xarm7": ExampleRobot("xarm_description/urdf/xarm7.urdf", srdf="xarm_description/srdf/xarm7.srdf"),
+    "z1": ExampleRobot("z1_description/urdf/z1.urdf", ("jointGripper",), "z1_description/srdf/z1.srdf"),
+    "so100": ExampleRobot("so_arm_description/urdf/so100.urdf", ("gripper",)),
+    "so101": ExampleRobot("so_arm_description/urdf/so101.urdf", ("gripper",)),
+    "kinova": ExampleRobot("kinova_description/robots/kinova.urdf", srdf="kinova_description/srdf/kinova.srdf"),
+    "baxter": ExampleRobot(
+        "baxter_description/urdf/baxter.urdf",
+        (
+            "head_pan",
+            "right_s0",
+            "right_s1",
+            "right_e0",
+            "right_e1",
+            "right_w0",
+            "right_w1",
+            "right_w2",
+            "l_gripper_l_finger_joint",
+            "l_gripper_r_finger_joint",
+            "r_gripper_l_finger_joint",
+            "r_gripper_r_finger_joint",
+        ),
+    ),
+    "talos_arm": ExampleRobot("talos_data/robots/talos_left_arm.urdf", ("gripper_left_joint",)),
+    "tiago": ExampleRobot("tiago_description/robots/tiago_no_hand.urdf"),
+    "finger_edu": ExampleRobot("finger_edu_description/robots/finger_edu.urdf"),
+    "double_pendulum": ExampleRobot("double_pendulum_description/urdf/double_pendulum.urdf"),
+    "asr_twodof": ExampleRobot("asr_twodof_description/urdf/TwoDofs.urdf"),
+}
+
+
+def _candidate_roots() -> Iterable[Path]:
+    env = os.environ.get("EXAMPLE_ROBOT_DATA_DIR")
+    if env:
+        yield Path(env)
+    try:  # example-robot-data 4.x ships a Python package that knows its model directory
+        from example_robot_data.path import EXAMPLE_ROBOT_DATA_MODEL_DIR  # type: ignore[import-not-found]
+
+        yield Path(EXAMPLE_ROBOT_DATA_MODEL_DIR)
+    except ImportError:
+        pass
+    prefixes = [*site.getsitepackages(), site.getusersitepackages(), *sys.path]
+    for p in prefixes:
+        yield Path(p) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+    for p in (sys.prefix, sys.base_prefix, "/usr/local", "/usr", "/opt/openrobots"):
+        yield Path(p) / "share" / "example-robot-data" / "robots"
+
+
+@cache
+def example_robot_data_dir() -> Path:
+    """Return the ``robots`` directory of the installed ``example-robot-data``.
+
+    Works with the 6.x wheels (URDFs under ``cmeel.prefix/share``, no Python loader) and with
+    4.x (whose ``example_robot_data`` package names its model directory). The environment
+    variable ``EXAMPLE_ROBOT_DATA_DIR`` overrides the search.
+    """
+    tried = []
+    for root in _candidate_roots():
+        tried.append(str(root))
+        if (root / "panda_description").is_dir() or (root / "ur_description").is_dir():
+            return root.resolve()
+    raise RobotLoadError(
+        "example-robot-data is not installed (pip install example-robot-data); looked in: "
+        + ", ".join(dict.fromkeys(tried))
+    )
+
+
+def profiles_dir() -> Path:
+    """Return the directory of the profiles and URDFs shipped in ``robots/``."""
+    here = Path(__file__).resolve().parent
+    for cand in (here / "robots", here.parent / "robots"):
+        if cand.is_dir():
+            return cand
+    raise RobotLoadError("the robots/ directory of jointshield is missing")
+
+
+def _check_urdf(path: Path) -> None:
+    if not path.is_file():
+        raise RobotLoadError(f"URDF file not found: {path}", str(path))
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise RobotLoadError(f"malformed URDF {path}: {exc}", str(path)) from exc
+    if root.tag != "robot":
+        raise RobotLoadError(f"malformed URDF {path}: root element is <{root.tag}>, expected <robot>", str(path))
+
+
+def _per_dof(values: Mapping[str, float] | Sequence[float] | float | None, names: list[str], what: str) -> Array | None:
+    if values is None:
+        return None
+    out = np.full(len(names), np.nan)
+    if isinstance(values, Mapping):
+        for k, val in values.items():
+            if k not in names:
+                raise UnknownJointError(k, names)
+            out[names.index(k)] = float(val)
+        return out
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim == 0:
+        return np.full(len(names), float(arr))
+    if arr.shape != (len(names),):
+        raise ConfigurationError(f"{what} must be a scalar, a mapping or shape ({len(names)},); got {arr.shape}")
+    return arr
+
+
+@dataclass(eq=False)
+class Robot:
+    """A fixed-base robot and its per-DoF limits, all of shape ``(nv,)``.
+
+    Attributes
+    ----------
+    model:
+        The Pinocchio model (locked joints removed). jointshield never modifies it.
+    name:
+        A label for tables and figures.
+    dof_names:
+        Joint name of each velocity DoF, ``(nv,)``.
+    lower, upper:
+        Position limits [rad or m]; ``-inf``/``+inf`` where a DoF is not limited.
+    effort_limit:
+        Effort limits [N·m or N].
+    velocity_limit:
+        Velocity limits [rad/s or m/s].
+    limited:
+        Boolean mask: DoFs with finite limits ``lower < upper`` on a one-DoF joint whose
+        ``nq == nv``. Continuous and unbounded joints are not shielded.
+    """
+
+    model: pin.Model
+    name: str = "robot"
+    urdf_path: Path | None = None
+    package_dirs: tuple[str, ...] = ()
+    locked_joints: dict[str, float] = field(default_factory=dict)
+    effort_override: Array | None = None
+    velocity_override: Array | None = None
+    dof_names: list[str] = field(init=False)
+    lower: Array = field(init=False)
+    upper: Array = field(init=False)
+    effort_limit: Array = field(init=False)
+    velocity_limit: Array = field(init=False)
+    limited: NDArray[np.bool_] = field(init=False)
+    q_index: NDArray[np.int64] = field(init=False)
+
+    def __post_init__(self) -> None:
+        m = self.model
+        nv = m.nv
+        self.dof_names = [""] * nv
+        self.lower = np.full(nv, -np.inf)
+        self.upper = np.full(nv, np.inf)
+        self.limited = np.zeros(nv, dtype=bool)
+        self.q_index = np.full(nv, -1, dtype=np.int64)
+        for j in range(1, m.njoints):
+            jm = m.joints[j]
+            for k in range(jm.nv):
+                self.dof_names[jm.idx_v + k] = m.names[j] if jm.nv == 1 else f"{m.names[j]}[{k}]"
+            if jm.nq == jm.nv:
+                for k in range(jm.nv):
+                    iq, iv = jm.idx_q + k, jm.idx_v + k
+                    self.q_index[iv] = iq
+                    lo, up = float(m.lowerPositionLimit[iq]), float(m.upperPositionLimit[iq])
+                    if lo > up:
+                        raise LimitsError(
+                            f"joint {self.dof_names[iv]!r} has lower limit {lo:.6g} > upper limit {up:.6g}"
+                        )
+                    if np.isfinite(lo) and np.isfinite(up) and lo < up and abs(up - lo) < 1e30:
+                        self.lower[iv], self.upper[iv] = lo, up
+                        self.limited[iv] = True
+        eff = np.array(m.effortLimit, dtype=float)
+        vel = np.array(m.velocityLimit, dtype=float)
+        for override, arr in ((self.effort_override, eff), (self.velocity_override, vel)):
+            if override is not None:
+                mask = np.isfinite(override)
+                arr[mask] = override[mask]
+        self.effort_limit = eff
+        self.velocity_limit = vel
+        for v in (self.lower, self.upper, self.effort_limit, self.velocity_limit, self.limited):
+            v.setflags(write=False)
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | os.PathLike[str],
+        package_dirs: Sequence[str | os.PathLike[str]] = (),
+        *,
+        locked_joints: Mapping[str, float] | Sequence[str] = (),
+        effort_limit: Mapping[str, float] | Sequence[float] | float | None = None,
+        velocity_limit: Mapping[str, float] | Sequence[float] | float | None = None,
+        name: str | None = None,
+    ) -> Robot:
+        """Load a fixed-base robot from a URDF.
+
+        Parameters
+        ----------
+        path:
+            The URDF file.
+        package_dirs:
+            Directories that ``package://`` mesh URIs resolve against (for visualisation).
+        locked_joints:
+            Joints to remove from the model: a mapping ``name -> value`` [rad or m], or a list
+            of names, locked at the middle of their limits (or 0 when unlimited).
+        effort_limit, velocity_limit:
+            Overrides of the URDF's limits: a scalar, one value per DoF of the reduced model,
+            or a mapping ``joint name -> value``.
+        name:
+            A label; default the URDF's ``<robot name>``.
+        """
+        p = Path(path)
+        _check_urdf(p)
+        try:
+            full = pin.buildModelFromUrdf(str(p))
+        except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare exceptions
+            raise RobotLoadError(f"Pinocchio could not parse URDF {p}: {exc}", str(p)) from exc
+        if full.nv == 0:
+            raise RobotLoadError(f"URDF {p} has no movable joint", str(p))
+        locks = cls._lock_values(full, locked_joints)
+        model = full
+        if locks:
+            q_ref = pin.neutral(full)
+            ids = []
+            joint_names = list(full.names)
+            for jname, val in locks.items():
+                jid = joint_names.index(jname)
+                q_ref[full.joints[jid].idx_q] = val
+                ids.append(jid)
+            model = pin.buildReducedModel(full, ids, q_ref)
+        names = cls._dof_names(model)
+        return cls(
+            model=model,
+            name=name or full.name or p.stem,
+            urdf_path=p.resolve(),
+            package_dirs=tuple(str(d) for d in package_dirs),
+            locked_joints=locks,
+            effort_override=_per_dof(effort_limit, names, "effort_limit"),
+            velocity_override=_per_dof(velocity_limit, names, "velocity_limit"),
+        )
+
+    @classmethod
+    def from_example(cls, name: str, **kwargs: Any) -> Robot:
+        """Load a model of the installed ``example-robot-data`` by name.
+
+        ``name`` is a key of :data:`EXAMPLE_ROBOTS` (``"panda"``, ``"ur5"``, …). The fingers
+        and grippers listed there are locked; ``kwargs`` go to :meth:`from_urdf` and replace
+        those defaults.
+        """
+        if name not in EXAMPLE_ROBOTS:
+            raise UnknownRobotError(name, EXAMPLE_ROBOTS)
+        spec = EXAMPLE_ROBOTS[name]
+        root = example_robot_data_dir()
+        urdf = root / spec.urdf
+        kwargs.setdefault("locked_joints", spec.locked)
+        kwargs.setdefault("name", name)
+        return cls.from_urdf(urdf, [str(root.parent.parent), str(root.parent), str(root)], **kwargs)
+
+    @classmethod
+    def from_profile(cls, profile: str | os.PathLike[str]) -> Robot:
+        """Load a robot from a TOML profile: a path, or the stem of a file in ``robots/``.
+
+        Keys: ``name``; exactly one of ``urdf`` (relative to the profile) or ``example``;
+        ``package_dirs`` (relative paths allowed); ``locked_joints`` (a table name → value, or
+        a list of names); tables ``effort_limit`` and ``velocity_limit`` (joint → value).
+        """
+        p = Path(profile)
+        if not p.suffix and not p.exists():
+            p = profiles_dir() / f"{p}.toml"
+        if not p.is_file():
+            known = sorted(x.stem for x in profiles_dir().glob("*.toml"))
+            raise RobotLoadError(f"profile not found: {profile}; profiles in robots/ are: {', '.join(known)}")
+        try:
+            data = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise RobotLoadError(f"malformed profile {p}: {exc}", str(p)) from exc
+        allowed = {"name", "urdf", "example", "package_dirs", "locked_joints", "effort_limit", "velocity_limit", "description"}
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise RobotLoadError(f"profile {p}: unknown keys {unknown}; valid keys are: {sorted(allowed)}", str(p))
+        if ("urdf" in data) == ("example" in data):
+            raise RobotLoadError(f"profile {p} must give exactly one of 'urdf' or 'example'", str(p))
+        kwargs: dict[str, Any] = {"name": data.get("name", p.stem)}
+        for key in ("locked_joints", "effort_limit", "velocity_limit"):
+            if key in data:
+                kwargs[key] = data[key]
+        if "example" in data:
+            return cls.from_example(str(data["example"]), **kwargs)
+        dirs = [str((p.parent / d).resolve()) for d in data.get("package_dirs", [])]
+        return cls.from_urdf(p.parent / str(data["urdf"]), dirs or [str(p.parent)], **kwargs)
+
+    @classmethod
+    def load(cls, spec: str | os.PathLike[str]) -> Robot:
+        """Load from a URDF path, a profile path or name, or an example robot name."""
+        s = str(spec)
+        if s.endswith(".urdf"):
+            return cls.from_urdf(s)
+        if s.endswith(".toml") or (profiles_dir() / f"{s}.toml").is_file():
+            return cls.from_profile(s)
+        if s in EXAMPLE_ROBOTS:
+            return cls.from_example(s)
+        profiles = [x.stem for x in profiles_dir().glob("*.toml")]
+        raise UnknownRobotError(s, [*EXAMPLE_ROBOTS, *profiles])
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _dof_names(model: pin.Model) -> list[str]:
+        names = [""] * model.nv
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            for k in range(jm.nv):
+                names[jm.idx_v + k] = model.names[j] if jm.nv == 1 else f"{model.names[j]}[{k}]"
+        return names
+
+    @staticmethod
+    def _lock_values(model: pin.Model, locked: Mapping[str, float] | Sequence[str]) -> dict[str, float]:
+        joint_names = list(model.names)[1:]
+        items = locked.items() if isinstance(locked, Mapping) else ((n, None) for n in locked)
+        out: dict[str, float] = {}
+        for jname, val in items:
+            if jname not in joint_names:
+                raise UnknownJointError(jname, joint_names)
+            jm = model.joints[joint_names.index(jname) + 1]
+            if jm.nq != 1:
+                raise ConfigurationError(f"joint {jname!r} has nq={jm.nq}; only one-DoF joints can be locked")
+            if val is None:
+                lo, up = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+                val = 0.5 * (lo + up) if np.isfinite(lo) and np.isfinite(up) and abs(up - lo) < 1e30 else 0.0
+            out[jname] = float(val)
+        return out
+
+    @property
+    def nq(self) -> int:
+        """Configuration size."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Velocity size."""
+        return int(self.model.nv)
+
+    def dof_index(self, joint: str) -> int:
+        """Index in ``(nv,)`` vectors of a one-DoF joint's velocity."""
+        if joint not in self.dof_names:
+            raise UnknownJointError(joint, self.dof_names)
+        return self.dof_names.index(joint)
+
+    def neutral(self) -> Array:
+        """A reference configuration ``(nq,)``: the middle of the limits on limited DoFs,
+        Pinocchio's neutral configuration elsewhere."""
+        q = pin.neutral(self.model).copy()
+        lim = self.limited
+        q[self.q_index[lim]] = 0.5 * (self.lower[lim] + self.upper[lim])
+        return q
+
+    def dof_positions(self, q: Array) -> Array:
+        """The positions of the one-DoF joints, ``(nv,)`` (NaN on multi-DoF joints)."""
+        out = np.full(self.nv, np.nan)
+        ok = self.q_index >= 0
+        out[ok] = np.asarray(q)[..., self.q_index[ok]] if np.ndim(q) == 1 else np.nan
+        return out
+
+    def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> Array:
+        """A configuration ``(nq,)`` drawn uniformly inside the limits, ``margin`` (a share of
+        each range) away from them; unlimited revolute DoFs in ``[-π, π]``."""
+        q = self.neutral()
+        for j in range(1, self.model.njoints):
+            jm = self.model.joints[j]
+            if jm.nq == jm.nv:
+                for k in range(jm.nv):
+                    iv, iq = jm.idx_v + k, jm.idx_q + k
+                    if self.limited[iv]:
+                        lo, up = self.lower[iv], self.upper[iv]
+                        w = (up - lo) * margin
+                        q[iq] = rng.uniform(lo + w, up - w)
+                    else:
+                        q[iq] = rng.uniform(-np.pi, np.pi)
+            elif jm.nq == 2 and jm.nv == 1:
+                th = rng.uniform(-np.pi, np.pi)
+                q[jm.idx_q : jm.idx_q + 2] = (np.cos(th), np.sin(th))
+        return q
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, limited={int(self.limited.sum())})"

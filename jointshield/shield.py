@@ -1,0 +1,546 @@
+r"""The shield: a nominal torque in, the torque of the complete Riemannian system out.
+
+With per-joint proper maps :math:`f_i(q_i)` (Jacobian :math:`J = \operatorname{diag}(f')`) the
+closed loop is the robot with the complete metric :math:`\tilde M = M + J^\top J`,
+
+.. math::
+
+    (M + J^\top J)\,\ddot q + h(q, \dot q) + J^\top \dot J \dot q = \tau_{in},
+    \qquad
+    \tau = \tau_{in} - J^\top (J \ddot q + \dot J \dot q),
+
+where :math:`\tau_{in}` is the nominal torque (saturated at the effort limits) plus the
+dissipative forces of Proposition (pr:diss): damping inside the barrier bands and, when a
+joint exceeds its velocity limit, a speed governor. Both are zero away from the limits and
+below the velocity limits, where :math:`\tau = \tau_{nom}` exactly.
+
+Because :math:`J^\top J = \operatorname{diag}(f'^2)` is a configuration-dependent joint
+armature, the fast path is one :func:`pinocchio.aba` with ``model.armature`` raised by
+:math:`f'^2`. :meth:`Shield.torque_dense` is the dense reference (CRBA, non-linear effects and
+a linear solve) that the fast path is tested against.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .barriers import Banded, Barrier, band_profile
+from .errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
+from .robot import Robot
+
+Array = NDArray[np.float64]
+Controller = Callable[[float, Array, Array], ArrayLike]
+
+__all__ = ["Controller", "Shield", "ShieldedController", "ShieldParameters"]
+
+#: Depth into a band (σ) past which the barrier is frozen and the recovery force acts.
+SIGMA_MAX = 1.0 - 1e-4
+CORIOLIS_SHARE = 0.0
+COUPLED_BRAKING = 0
+GOVERNOR_STEPS = 5.0
+
+
+@dataclass(frozen=True)
+class ShieldParameters:
+    """The per-DoF quantities the default shield is derived from, all ``(nv,)``.
+
+    Zero (or NaN for the physical bounds) on DoFs that are not limited.
+
+    Attributes
+    ----------
+    inertia_max:
+        Largest diagonal entry of :math:`M(q)` over sampled configurations [kg·m²].
+    gravity_max:
+        Largest :math:`|g_i(q)|` over sampled configurations [N·m].
+    brake_acceleration:
+        :math:`(\\tau_{max} - g_{max}) / M_{ii,max}` [rad/s²]: the deceleration full effort
+        guarantees against gravity.
+    braking_distance:
+        :math:`v_{max}^2 / (2 a_{brake})` [rad]: distance to stop from the velocity limit.
+    band:
+        Width of each barrier band [rad].
+    damping:
+        Largest damping inside the band [N·m·s/rad].
+    """
+
+    inertia_max: Array
+    gravity_max: Array
+    brake_acceleration: Array
+    braking_distance: Array
+    band: Array
+    damping: Array
+
+
+def _smoothstep(x: Array) -> Array:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+
+
+class Shield:
+    r"""A torque-level joint-limit shield for one robot.
+
+    Parameters
+    ----------
+    robot:
+        The robot whose limited DoFs (``robot.limited``) are shielded.
+    barrier:
+        A :class:`~jointshield.barriers.Barrier`. Default: a :class:`~jointshield.Banded`
+        barrier whose band is derived from the effort and velocity limits (see ``band``).
+        With a non-banded family (``Atanh``, ``Log``, ``Arcsin``) the shield is active
+        everywhere and ``band`` only sets where damping acts.
+    band:
+        Band width [rad], a scalar or ``(nv,)``. Default:
+        ``band_factor · v_max²/(2 a_brake) + 4 v_max · control_dt``, at least 2 % and at most
+        45 % of the range.
+    band_factor:
+        Safety factor on the braking distance in the default band (default 2; the band's
+        envelope needs at least 16/9, see :func:`~jointshield.barriers.band_envelope`).
+    gain:
+        :math:`\kappa`, the barrier's strength: :math:`f'^2 = \kappa^2 M_{ii,max} P'(\sigma)^2`
+        (default 1).
+    damping:
+        Damping inside the bands [N·m·s/rad], scalar or ``(nv,)``; it ramps smoothly from 0 at
+        the band edge to this value. Default ``M_ii,max v_max / band``; 0 disables it.
+    control_dt:
+        The control period [s] the shield runs at (sizes the default band and the governor).
+    clip:
+        Saturate the nominal torque and the returned torque at the effort limits (default on).
+    govern_velocity:
+        Hold each shielded joint's speed inside its envelope (default on): ``|v| <=
+        velocity_limit`` away from the limits, and toward a limit the velocity limit measured
+        in the complete metric, ``v_max sqrt(m/(m + f'²))``, which falls to zero at the limit.
+    outside:
+        What to do when a shielded joint is at or beyond a limit: ``"recover"`` (default)
+        drives it back inside with a bounded torque; ``"raise"`` raises
+        :class:`~jointshield.errors.OutsideLimitsError`.
+    samples:
+        Number of random configurations used to bound inertia and gravity.
+    seed:
+        Seed of those samples.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        barrier: Barrier | None = None,
+        band: ArrayLike | None = None,
+        band_factor: float = 2.0,
+        gain: float = 1.0,
+        damping: ArrayLike | None = None,
+        control_dt: float = 1e-3,
+        clip: bool = True,
+        govern_velocity: bool = True,
+        outside: Literal["recover", "raise"] = "recover",
+        samples: int = 256,
+        seed: int = 0,
+    ) -> None:
+        if not isinstance(robot, Robot):
+            raise ConfigurationError(f"robot must be a jointshield.Robot, got {type(robot).__name__}")
+        if not np.isfinite(control_dt) or control_dt <= 0.0:
+            raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
+        if not np.isfinite(gain) or gain <= 0.0:
+            raise ConfigurationError(f"gain must be positive; got {gain!r}")
+        if not np.isfinite(band_factor) or band_factor < 1.0:
+            raise ConfigurationError(f"band_factor must be >= 1 (it multiplies the braking distance); got {band_factor!r}")
+        if outside not in ("recover", "raise"):
+            raise ConfigurationError(f"outside must be 'recover' or 'raise'; got {outside!r}")
+        if barrier is not None and not isinstance(barrier, Barrier):
+            raise ConfigurationError(f"barrier must be a jointshield Barrier, got {type(barrier).__name__}")
+        if samples < 1:
+            raise ConfigurationError(f"samples must be >= 1; got {samples!r}")
+        if not robot.limited.any():
+            raise LimitsError(f"robot {robot.name!r} has no limited joint; nothing to shield")
+        self.robot = robot
+        self.control_dt = float(control_dt)
+        self.clip = bool(clip)
+        self.govern_velocity = bool(govern_velocity)
+        self.outside = outside
+        self.gain = float(gain)
+        nv = robot.nv
+        self._model = pin.Model(robot.model)
+        self._data = self._model.createData()
+        self._armature0 = np.array(self._model.armature, dtype=float)
+        self._effort = np.array(robot.effort_limit, dtype=float)
+        self._vmax = np.array(robot.velocity_limit, dtype=float)
+        lim = np.flatnonzero(robot.limited)
+        bad = lim[~(self._effort[lim] > 0.0) | ~np.isfinite(self._effort[lim])]
+        if bad.size:
+            names = [robot.dof_names[i] for i in bad]
+            raise LimitsError(
+                f"effort limit missing (zero) for shielded joints {names}; pass effort_limit= to Robot"
+            )
+        self._iv = lim
+        self._iq = robot.q_index[lim]
+        self._lo = np.array(robot.lower[lim])
+        self._up = np.array(robot.upper[lim])
+        rng = np.random.default_rng(seed)
+        m_max, g_max, a_bound, a_brake = self._bounds(rng, samples)
+        eff = self._effort[lim]
+        vmax = self._vmax[lim]
+        vmax = np.where((vmax > 0.0) & np.isfinite(vmax), vmax, np.inf)
+        rng_w = self._up - self._lo
+        with np.errstate(invalid="ignore", over="ignore"):
+            d_brake = vmax**2 / (2.0 * a_brake)
+            auto_band = band_factor * d_brake + 4.0 * vmax * self.control_dt
+        auto_band = np.where(np.isfinite(auto_band), auto_band, 0.45 * rng_w)
+        auto_band = np.minimum(np.maximum(auto_band, 0.02 * rng_w), 0.45 * rng_w)
+        b = auto_band if band is None else self._per_limited(band, "band")
+        if np.any(b <= 0.0) or np.any(b > 0.5 * rng_w):
+            raise ConfigurationError(
+                f"band must be in (0, half the joint range]; got {b.tolist()} for ranges {rng_w.tolist()}"
+            )
+        vref = np.where(np.isfinite(vmax), vmax, np.sqrt(a_brake * b))
+        d = m_max * vref / b if damping is None else self._per_limited(damping, "damping")
+        if np.any(d < 0.0):
+            raise ConfigurationError(f"damping must be >= 0; got {d.tolist()}")
+        self._m_ref = m_max
+        self._band = b
+        self._damp = d
+        self._inner = 0.5 * rng_w - b  # half-width of the region where no band is active
+        self._center = 0.5 * (self._lo + self._up)
+        self._halfrange = 0.5 * rng_w
+        self.barrier: Barrier = barrier if barrier is not None else Banded(b / self._halfrange)
+        self._banded = barrier is None
+        # f = k φ(s): with ds/dq = 1/halfrange, f' = k φ'(s)/halfrange = κ √m φ'(s)
+        self._k = self.gain * np.sqrt(m_max) * self._halfrange
+        self._sqrt_m = self.gain * np.sqrt(m_max)
+        self._vcap = vmax
+        self._g_max = g_max
+        self.parameters = ShieldParameters(
+            inertia_max=self._scatter(m_max),
+            gravity_max=self._scatter(g_max),
+            brake_acceleration=self._scatter(a_brake),
+            braking_distance=self._scatter(np.where(np.isfinite(d_brake), d_brake, 0.0)),
+            band=self._scatter(b),
+            damping=self._scatter(d),
+        )
+        self._tmp_arm = self._armature0.copy()
+        self._neg_effort = -self._effort
+        self._a_bound = a_bound
+        self._a_brake = a_brake
+        self._v_recover = np.where(np.isfinite(vmax), 0.25 * vmax, np.sqrt(a_brake * b))
+
+    # ------------------------------------------------------------------ setup helpers
+    def _scatter(self, x: Array) -> Array:
+        out = np.zeros(self.robot.nv)
+        out[self._iv] = x
+        out.setflags(write=False)
+        return out
+
+    def _per_limited(self, x: ArrayLike, what: str) -> Array:
+        arr = np.asarray(x, dtype=float)
+        if arr.ndim == 0:
+            arr = np.full(self.robot.nv, float(arr))
+        if arr.shape != (self.robot.nv,):
+            raise ConfigurationError(f"{what} must be a scalar or shape ({self.robot.nv},); got {arr.shape}")
+        if not np.all(np.isfinite(arr[self._iv])):
+            raise ConfigurationError(f"{what} must be finite; got {arr.tolist()}")
+        return np.array(arr[self._iv])
+
+    def _bounds(self, rng: np.random.Generator, samples: int) -> tuple[Array, Array, Array, Array]:
+        """Over sampled configurations: the largest M_ii, the largest |g_i|, a bound on |q̈_i|
+        under any torque within the effort limits (×1.5 for the velocity terms), and the
+        braking deceleration every shielded DoF can count on while all of them brake at
+        once, against gravity and the Coriolis torques at the velocity limits."""
+        n = self._iv.size
+        iv = self._iv
+        m_max, g_max, a_max = np.zeros(n), np.zeros(n), np.zeros(n)
+        model, data = self._model, self._data
+        eff = self._effort
+        vlim = np.where(np.isfinite(self._vmax) & (self._vmax > 0.0), self._vmax, 0.0)
+        absM, load = [], []
+        for k in range(samples):
+            q = self.robot.neutral() if k == 0 else self.robot.random_configuration(rng)
+            pin.crba(model, data, q)
+            M = np.triu(data.M) + np.triu(data.M, 1).T
+            g = np.array(pin.computeGeneralizedGravity(model, data, q))
+            minv = pin.computeMinverse(model, data, q)
+            minv = np.triu(minv) + np.triu(minv, 1).T
+            v = vlim * rng.choice((-1.0, 1.0), size=vlim.size)
+            cor = np.array(pin.nonLinearEffects(model, data, q, v)) - g
+            m_max = np.maximum(m_max, np.diag(M)[iv])
+            g_max = np.maximum(g_max, np.abs(g[iv]))
+            a_max = np.maximum(a_max, (np.abs(minv) @ (eff + np.abs(g)))[iv])
+            absM.append(np.abs(M[np.ix_(iv, iv)]))
+            load.append(np.abs(g[iv]) + CORIOLIS_SHARE * np.abs(cor[iv]))
+        m_max = np.maximum(m_max, 1e-9)
+        # largest a (all DoFs braking at once) with sum_j |M_ij| a_j + |g_i| + |c_i| <= effort_i
+        A = np.array(absM)
+        L = np.array(load)
+        budget = eff[iv]
+        a = np.maximum(budget - g_max, 0.05 * budget) / m_max
+        for _ in range(50):
+            demand = A @ a + L  # (samples, n)
+            ratio = (demand / budget).max(axis=0)
+            if ratio.max() <= 1.0 + 1e-6:
+                break
+            share = (A * a).max(axis=0) / np.maximum(demand.max(axis=0), 1e-12)[:, None]
+            scale = np.ones(n)
+            for i in np.flatnonzero(ratio > 1.0):
+                scale = np.minimum(scale, np.where(share[i] > 0.05, 1.0 / ratio[i] ** 0.5, 1.0))
+            a = a * scale
+        floor = 0.05 * budget / m_max
+        naive = np.maximum(budget - g_max, 0.05 * budget) / m_max
+        return m_max, g_max, 1.5 * a_max, naive if COUPLED_BRAKING == 0 else np.maximum(a, floor)
+
+    # ------------------------------------------------------------------ validation
+    def _vec(self, x: ArrayLike, n: int, what: str) -> Array:
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"{what} must be a numeric array of shape ({n},); got {type(x).__name__}") from exc
+        if arr.shape != (n,):
+            raise InvalidInputError(f"{what} must have shape ({n},); got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            bad = np.flatnonzero(~np.isfinite(arr)).tolist()
+            raise InvalidInputError(f"{what} has non-finite entries at indices {bad}")
+        return arr
+
+    def _check(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike | None = None) -> tuple[Array, Array, Array | None]:
+        qa = self._vec(q, self.robot.nq, "q")
+        va = self._vec(v, self.robot.nv, "v")
+        ta = None if tau is None else self._vec(tau, self.robot.nv, "tau_nominal")
+        return qa, va, ta
+
+    # ------------------------------------------------------------------ barrier terms
+    def depth(self, q: ArrayLike) -> Array:
+        r"""Depth :math:`\sigma` into the nearest band per limited DoF, ``(n_limited,)``:
+        ``<= 0`` outside the bands, 1 at the limit, ``> 1`` beyond it."""
+        qa = np.asarray(q, dtype=float)[self._iq]
+        return (np.abs(qa - self._center) - self._inner) / self._band
+
+    def barrier_terms(self, q: ArrayLike) -> tuple[Array, Array, Array]:
+        r"""Return :math:`(f, f', f'')` of the per-joint maps, each ``(nv,)`` [zeros on DoFs
+        that are not shielded]. Depths beyond ``SIGMA_MAX`` are evaluated at ``SIGMA_MAX``."""
+        qa = np.asarray(q, dtype=float)[self._iq]
+        f, f1, f2 = self._terms(qa)
+        return self._scatter(f), self._scatter(f1), self._scatter(f2)
+
+    def _terms(self, ql: Array) -> tuple[Array, Array, Array]:
+        if self._banded:
+            off = ql - self._center
+            sig = np.minimum((np.abs(off) - self._inner) / self._band, SIGMA_MAX)
+            p, p1, p2 = band_profile(sig)
+            sgn = np.sign(off)
+            return self._k * self._band / self._halfrange * p, self._sqrt_m * sgn * p1, self._sqrt_m * p2 / self._band
+        s = (ql - self._center) / self._halfrange
+        smax = 1.0 - (1.0 - SIGMA_MAX) * np.min(self._band / self._halfrange)
+        s = np.clip(s, -smax, smax)
+        p, p1, p2 = self.barrier.derivatives(s)
+        return self._k * p, self._sqrt_m * p1, self._sqrt_m * p2 / self._halfrange
+
+    # ------------------------------------------------------------------ forces
+    def _input(self, tau: Array, vl: Array, sig: Array) -> Array:
+        """τ_in = sat(τ_nom) − band damping (Proposition pr:diss)."""
+        if self.clip:
+            tau_in = np.minimum(np.maximum(tau, self._neg_effort), self._effort)
+        else:
+            tau_in = tau.copy()
+        if sig.max() > 0.0:
+            tau_in[self._iv] -= self._damp * _smoothstep(sig) * vl
+        return tau_in
+
+    def _caps(self, ql: Array, sig: Array, f1: Array | None) -> tuple[Array, Array]:
+        """Speed envelope (lo, hi) per limited DoF [rad/s]: the velocity limit measured in the
+        complete metric, ``v_max sqrt(m/(m + f'²))`` toward the near limit, a negative
+        (recovering) cap past the frozen depth."""
+        vmax = self._vcap
+        if f1 is None:
+            return -vmax, vmax
+        toward = vmax * np.sqrt(self._m_ref / (self._m_ref + f1 * f1))
+        out = sig >= SIGMA_MAX
+        if out.any():
+            if self.outside == "raise" and (sig >= 1.0).any():
+                j = np.flatnonzero(sig >= 1.0)
+                raise OutsideLimitsError(
+                    [self.robot.dof_names[self._iv[i]] for i in j],
+                    ql[j].tolist(),
+                    self._lo[j].tolist(),
+                    self._up[j].tolist(),
+                )
+            excess = (sig - SIGMA_MAX) * self._band
+            rec = np.minimum(self._v_recover, excess * self._v_recover / (0.1 * self._band))
+            toward = np.where(out, -rec, toward)
+        upper_side = ql > self._center
+        hi = np.where(upper_side, toward, vmax)
+        lo = np.where(upper_side, -vmax, -toward)
+        return lo, hi
+
+    def _govern(self, q: Array, v: Array, a: Array, lo: Array, hi: Array) -> tuple[Array, Array] | None:
+        """Predictive speed governor: the force on the governed DoFs that puts
+        ``v + a·dt`` back inside the envelope ``[lo, hi]`` at the next control step.
+        Returns ``(force on limited DoFs, acceleration change (nv,))`` or ``None``."""
+        iv = self._iv
+        vn = v[iv] + a[iv] * self.control_dt
+        target = np.minimum(np.maximum(vn, lo), hi)
+        gov = target != vn
+        if not gov.any():
+            return None
+        g = np.flatnonzero(gov)
+        model, data = self._model, self._data
+        minv = pin.computeMinverse(model, data, q)
+        minv = np.triu(minv) + np.triu(minv, 1).T
+        cols = iv[g]
+        da = (target[g] - vn[g]) / (GOVERNOR_STEPS * self.control_dt)
+        force_g = np.linalg.solve(minv[np.ix_(cols, cols)], da)
+        force = np.zeros(iv.size)
+        force[g] = force_g
+        return force, minv[:, cols] @ force_g
+
+    # ------------------------------------------------------------------ public API
+    def acceleration(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        r"""The closed-loop (complete system's) acceleration :math:`\ddot q`, ``(nv,)`` [rad/s²]."""
+        return self._step(*self._check(q, v, tau_nominal), want_a=True)
+
+    def torque(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        r"""The torque to send to the robot for one control step, ``(nv,)`` [N·m].
+
+        Equals ``tau_nominal`` exactly wherever every shielded joint is outside its band and
+        its speed stays below its velocity limit over the next control period (and
+        ``tau_nominal`` is within the effort limits).
+        """
+        return self._step(*self._check(q, v, tau_nominal), want_a=False)
+
+    def _step(self, q: Array, v: Array, tau: Array | None, want_a: bool) -> Array:
+        assert tau is not None
+        iv = self._iv
+        ql = q[self._iq]
+        vl = v[iv]
+        sig = (np.abs(ql - self._center) - self._inner) / self._band
+        active = not self._banded or sig.max() > 0.0
+        tau_in = self._input(tau, vl, sig)
+        model = self._model
+        if not active:
+            near = self.govern_velocity and (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
+            if not near and not want_a:
+                return tau_in
+            a = np.array(pin.aba(model, self._data, q, v, tau_in))
+            if near:
+                lo, hi = self._caps(ql, sig, None)
+                gov = self._govern(q, v, a, lo, hi)
+                if gov is not None:
+                    tau_in[iv] += gov[0]
+                    a += gov[1]
+            return a if want_a else self._saturate(tau_in)
+        f1, f2 = self._terms(ql)[1:]
+        vv = vl * vl
+        rhs = tau_in.copy()
+        rhs[iv] -= f1 * f2 * vv  # J^T Jdot v = f' f'' v²
+        arm = self._tmp_arm
+        arm[iv] = self._armature0[iv] + f1 * f1
+        model.armature = arm
+        try:
+            a = np.array(pin.aba(model, self._data, q, v, rhs))
+            if self.govern_velocity or (sig >= SIGMA_MAX).any():
+                lo, hi = self._caps(ql, sig, f1)
+                gov = self._govern(q, v, a, lo, hi)
+                if gov is not None:
+                    tau_in[iv] += gov[0]
+                    a += gov[1]
+        finally:
+            model.armature = self._armature0
+        if want_a:
+            return a
+        tau_in[iv] -= f1 * (f1 * a[iv] + f2 * vv)
+        return self._saturate(tau_in)
+
+    def _saturate(self, tau: Array) -> Array:
+        if self.clip:
+            np.minimum(np.maximum(tau, self._neg_effort, out=tau), self._effort, out=tau)
+        return tau
+
+    def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        r"""Reference implementation of :meth:`torque` by dense linear algebra: builds
+        :math:`J`, :math:`\dot J \dot q`, :math:`\tilde M = M + J^\top J` with
+        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves."""
+        qa, va, ta = self._check(q, v, tau_nominal)
+        assert ta is not None
+        tau, _ = self._dense(qa, va, ta)
+        return self._saturate(tau)
+
+    def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        """Dense reference for :meth:`acceleration`."""
+        qa, va, ta = self._check(q, v, tau_nominal)
+        assert ta is not None
+        return self._dense(qa, va, ta)[1]
+
+    def _dense(self, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
+        nv = self.robot.nv
+        iv = self._iv
+        ql = q[self._iq]
+        vl = v[iv]
+        sig = (np.abs(ql - self._center) - self._inner) / self._band
+        tau_in = self._input(tau, vl, sig)
+        _, f1, f2 = self._terms(ql)
+        J = np.zeros((iv.size, nv))
+        J[np.arange(iv.size), iv] = f1
+        jdv = f2 * vl * vl
+        Mt = self.metric(q)
+        h = pin.nonLinearEffects(self._model, self._data, q, v)
+        a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
+        active = not self._banded or sig.max() > 0.0
+        near = (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
+        if (self.govern_velocity and (active or near)) or (sig >= SIGMA_MAX).any():
+            lo, hi = self._caps(ql, sig, f1 if active else None)
+            vn = vl + a[iv] * self.control_dt
+            target = np.clip(vn, lo, hi)
+            g = np.flatnonzero(target != vn)
+            if g.size:
+                minv = np.linalg.inv(Mt)
+                cols = iv[g]
+                force = np.linalg.solve(minv[np.ix_(cols, cols)], (target[g] - vn[g]) / self.control_dt)
+                tau_in[cols] += force
+                a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
+        return tau_in - J.T @ (J @ a + jdv), a
+
+    def metric(self, q: ArrayLike) -> Array:
+        r"""The complete metric :math:`\tilde M(q) = M(q) + J^\top J`, ``(nv, nv)`` [kg·m²]."""
+        qa = self._vec(q, self.robot.nq, "q")
+        pin.crba(self._model, self._data, qa)
+        M = np.triu(self._data.M) + np.triu(self._data.M, 1).T
+        _, f1, _ = self._terms(qa[self._iq])
+        M[self._iv, self._iv] += f1 * f1
+        return M
+
+    def energy(self, q: ArrayLike, v: ArrayLike) -> float:
+        r"""Energy of the complete system :math:`E = \tfrac12 \dot q^\top \tilde M \dot q + V(q)` [J]."""
+        qa, va, _ = self._check(q, v)
+        V = float(pin.computePotentialEnergy(self._model, self._data, qa))
+        return 0.5 * float(va @ self.metric(qa) @ va) + V
+
+    def in_band(self, q: ArrayLike) -> NDArray[np.bool_]:
+        """Mask ``(nv,)`` of DoFs inside their barrier band (or beyond the limit)."""
+        out = np.zeros(self.robot.nv, dtype=bool)
+        out[self._iv] = self.depth(q) > 0.0
+        return out
+
+    def wrap(self, controller: Controller) -> ShieldedController:
+        """Return ``controller`` shielded: a callable ``(t, q, v) -> tau`` of shape ``(nv,)``."""
+        if not callable(controller):
+            raise ConfigurationError(f"controller must be callable (t, q, v) -> tau; got {type(controller).__name__}")
+        return ShieldedController(self, controller)
+
+    def __repr__(self) -> str:
+        return f"Shield({self.robot.name!r}, barrier={type(self.barrier).__name__}, dt={self.control_dt})"
+
+
+class ShieldedController:
+    """A nominal controller behind a :class:`Shield`; ``last_nominal`` holds the nominal
+    torque of the latest call."""
+
+    def __init__(self, shield: Shield, nominal: Controller) -> None:
+        self.shield = shield
+        self.nominal = nominal
+        self.last_nominal: Array = np.zeros(shield.robot.nv)
+
+    def __call__(self, t: float, q: Array, v: Array) -> Array:
+        tau_nom = self.shield._vec(self.nominal(t, q, v), self.shield.robot.nv, "nominal controller output")
+        self.last_nominal = tau_nom
+        return self.shield.torque(q, v, tau_nom)

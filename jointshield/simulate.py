@@ -1,0 +1,268 @@
+"""Rollouts: a zero-order-hold control loop over Pinocchio forward dynamics.
+
+The simulator knows nothing of barriers: it calls a controller ``(t, q, v) -> tau`` once per
+control period, holds the torque, optionally clips it to the plant's effort limits, and
+integrates the plant with :func:`pinocchio.aba` in substeps.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+
+from .errors import ConfigurationError, InvalidInputError
+from .robot import Robot
+from .trajectory import Trajectory
+
+Array = NDArray[np.float64]
+
+__all__ = ["ContinuousResult", "simulate", "simulate_continuous"]
+
+
+def _state(robot: Robot, q0: ArrayLike, v0: ArrayLike | None) -> tuple[Array, Array]:
+    q = np.array(q0, dtype=float)
+    v = np.zeros(robot.nv) if v0 is None else np.array(v0, dtype=float)
+    if q.shape != (robot.nq,):
+        raise InvalidInputError(f"q0 must have shape ({robot.nq},); got {q.shape}")
+    if v.shape != (robot.nv,):
+        raise InvalidInputError(f"v0 must have shape ({robot.nv},); got {v.shape}")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise InvalidInputError("q0 and v0 must be finite")
+    return q, v
+
+
+def _margin(robot: Robot, q: Array) -> Array:
+    out = np.full(robot.nv, np.inf)
+    lim = robot.limited
+    qd = q[robot.q_index[lim]]
+    out[lim] = np.minimum(qd - robot.lower[lim], robot.upper[lim] - qd)
+    return out
+
+
+def simulate(
+    robot: Robot,
+    controller: Callable[[float, Array, Array], ArrayLike],
+    q0: ArrayLike,
+    v0: ArrayLike | None = None,
+    duration: float = 5.0,
+    control_dt: float = 1e-3,
+    *,
+    substeps: int | None = None,
+    integrator: Literal["euler", "rk4"] = "euler",
+    clip: bool = True,
+    plant: Robot | None = None,
+    q_noise: float = 0.0,
+    v_noise: float = 0.0,
+    delay: int = 0,
+    seed: int | None = None,
+    label: str = "",
+) -> Trajectory:
+    """Run ``controller`` on the robot in a zero-order-hold loop.
+
+    Parameters
+    ----------
+    robot:
+        The robot; also the plant unless ``plant`` is given.
+    controller:
+        ``(t, q, v) -> tau``, called once per control period with the measured state.
+    q0, v0:
+        Initial configuration ``(nq,)`` and velocity ``(nv,)`` (default zero).
+    duration:
+        Length of the run [s].
+    control_dt:
+        Control period [s]; the torque is held constant over it.
+    substeps:
+        Plant integration steps per control period (default: steps of at most 0.1 ms).
+    integrator:
+        ``"euler"`` (semi-implicit Euler) or ``"rk4"``.
+    clip:
+        Clip the applied torque to the plant's effort limits (default on).
+    plant:
+        A different model of the same robot to integrate (e.g. with perturbed inertias).
+    q_noise, v_noise:
+        Standard deviation of Gaussian noise added to the measured q [rad] and v [rad/s].
+    delay:
+        Control periods between measuring the state and applying the torque.
+    seed:
+        Seed of the noise.
+    label:
+        Stored in ``Trajectory.meta["label"]``.
+    """
+    q, v = _state(robot, q0, v0)
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ConfigurationError(f"duration must be a positive number of seconds; got {duration!r}")
+    if not (math.isfinite(control_dt) and control_dt > 0.0):
+        raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
+    if integrator not in ("euler", "rk4"):
+        raise ConfigurationError(f"integrator must be 'euler' or 'rk4'; got {integrator!r}")
+    if delay < 0 or int(delay) != delay:
+        raise ConfigurationError(f"delay must be a whole number of control periods >= 0; got {delay!r}")
+    if q_noise < 0 or v_noise < 0:
+        raise ConfigurationError("q_noise and v_noise must be >= 0")
+    nsub = substeps if substeps is not None else max(1, math.ceil(control_dt / 1e-4 - 1e-9))
+    if nsub < 1:
+        raise ConfigurationError(f"substeps must be >= 1; got {substeps!r}")
+    plant_robot = plant if plant is not None else robot
+    if plant_robot.nq != robot.nq or plant_robot.nv != robot.nv:
+        raise ConfigurationError("plant must have the same nq and nv as robot")
+    model = plant_robot.model
+    data = model.createData()
+    effort = np.asarray(plant_robot.effort_limit, dtype=float)
+    h = control_dt / nsub
+    n = int(round(duration / control_dt))
+    rng = np.random.default_rng(seed)
+    T = np.arange(n + 1) * control_dt
+    Q = np.empty((n + 1, robot.nq))
+    V = np.empty((n + 1, robot.nv))
+    NOM = np.full((n + 1, robot.nv), np.nan)
+    TAU = np.full((n + 1, robot.nv), np.nan)
+    APP = np.full((n + 1, robot.nv), np.nan)
+    MAR = np.empty((n + 1, robot.nv))
+    Q[0], V[0], MAR[0] = q, v, _margin(plant_robot, q)
+    pending: list[Array] = []
+
+    def accel(qq: Array, vv: Array, tt: Array) -> Array:
+        return np.array(pin.aba(model, data, qq, vv, tt))
+
+    for k in range(n):
+        qm, vm = q, v
+        if q_noise > 0.0 or v_noise > 0.0:
+            qm = pin.integrate(model, q, rng.normal(0.0, q_noise, robot.nv)) if q_noise > 0.0 else q
+            vm = v + rng.normal(0.0, v_noise, robot.nv) if v_noise > 0.0 else v
+        cmd = np.asarray(controller(float(T[k]), qm.copy(), vm.copy()), dtype=float)
+        if cmd.shape != (robot.nv,):
+            raise InvalidInputError(f"controller returned shape {cmd.shape}; expected ({robot.nv},)")
+        if not np.all(np.isfinite(cmd)):
+            raise InvalidInputError(f"controller returned non-finite torque at t={T[k]:.6g}: {cmd.tolist()}")
+        nominal = getattr(controller, "last_nominal", None)
+        NOM[k] = cmd if nominal is None else nominal
+        TAU[k] = cmd
+        pending.append(cmd)
+        applied = pending.pop(0) if len(pending) > delay else pending[0]
+        if clip:
+            applied = np.clip(applied, -effort, effort)
+        APP[k] = applied
+        worst = _margin(plant_robot, q)
+        for _ in range(nsub):
+            if integrator == "euler":
+                v = v + h * accel(q, v, applied)
+                q = pin.integrate(model, q, v * h)
+            else:
+                k1v = accel(q, v, applied)
+                k1q = v
+                q2 = pin.integrate(model, q, 0.5 * h * k1q)
+                k2q = v + 0.5 * h * k1v
+                k2v = accel(q2, k2q, applied)
+                q3 = pin.integrate(model, q, 0.5 * h * k2q)
+                k3q = v + 0.5 * h * k2v
+                k3v = accel(q3, k3q, applied)
+                q4 = pin.integrate(model, q, h * k3q)
+                k4q = v + h * k3v
+                k4v = accel(q4, k4q, applied)
+                q = pin.integrate(model, q, h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q))
+                v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            worst = np.minimum(worst, _margin(plant_robot, q))
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise InvalidInputError(f"the plant diverged at t={T[k + 1]:.6g} (non-finite state)")
+        Q[k + 1], V[k + 1], MAR[k + 1] = q, v, worst
+    meta = {
+        "robot": robot.name,
+        "control_dt": control_dt,
+        "substeps": nsub,
+        "integrator": integrator,
+        "clip": clip,
+        "label": label,
+        "delay": delay,
+        "q_noise": q_noise,
+        "v_noise": v_noise,
+        "dof_names": robot.dof_names,
+        "lower": robot.lower.tolist(),
+        "upper": robot.upper.tolist(),
+        "effort_limit": robot.effort_limit.tolist(),
+    }
+    meta = {k: (None if isinstance(val, float) and not math.isfinite(val) else val) for k, val in meta.items()}
+    meta["lower"] = [x if math.isfinite(x) else None for x in robot.lower.tolist()]
+    meta["upper"] = [x if math.isfinite(x) else None for x in robot.upper.tolist()]
+    return Trajectory(T, Q, V, NOM, TAU, APP, MAR, meta)
+
+
+@dataclass
+class ContinuousResult:
+    """Result of :func:`simulate_continuous`.
+
+    Attributes
+    ----------
+    t, q, v:
+        Dense output at the requested times, ``(N,)``, ``(N, nq)``, ``(N, nv)``.
+    crossed:
+        Whether a limit was crossed (the integration stops there).
+    crossing_time:
+        Time of the crossing [s], or ``None``.
+    min_margin:
+        Smallest distance to a limit over the run per DoF ``(nv,)`` [rad].
+    """
+
+    t: Array
+    q: Array
+    v: Array
+    crossed: bool
+    crossing_time: float | None
+    min_margin: Array
+
+
+def simulate_continuous(
+    robot: Robot,
+    acceleration: Callable[[float, Array, Array], Array],
+    q0: ArrayLike,
+    v0: ArrayLike | None = None,
+    duration: float = 5.0,
+    *,
+    rtol: float = 1e-9,
+    atol: float = 1e-11,
+    max_step: float = np.inf,
+    samples: int = 1001,
+) -> ContinuousResult:
+    r"""Integrate a continuous-time closed loop :math:`\ddot q = a(t, q, \dot q)` with
+    :func:`scipy.integrate.solve_ivp` (``DOP853``), stopping on a limit crossing.
+
+    Only robots whose ``nq == nv`` are supported (configuration vectors are integrated
+    directly). ``acceleration`` is typically
+    ``lambda t, q, v: shield.acceleration(q, v, controller(t, q, v))``.
+    """
+    q, v = _state(robot, q0, v0)
+    if robot.nq != robot.nv:
+        raise ConfigurationError("simulate_continuous needs nq == nv (no continuous joints)")
+    nv = robot.nv
+    lim = robot.limited
+
+    def rhs(t: float, y: Array) -> Array:
+        return np.concatenate([y[nv:], acceleration(t, y[:nv], y[nv:])])
+
+    def event(t: float, y: Array) -> float:
+        return float(np.min(_margin(robot, y[:nv])[lim]))
+
+    event.terminal = True  # type: ignore[attr-defined]
+    event.direction = -1  # type: ignore[attr-defined]
+    t_eval = np.linspace(0.0, duration, samples)
+    sol = solve_ivp(
+        rhs, (0.0, duration), np.concatenate([q, v]), method="DOP853", t_eval=t_eval,
+        events=event, rtol=rtol, atol=atol, max_step=max_step,
+    )
+    crossed = bool(sol.t_events[0].size)
+    ys = sol.y.T
+    margins = np.array([_margin(robot, y[:nv]) for y in ys]) if ys.size else np.full((1, nv), np.inf)
+    return ContinuousResult(
+        t=sol.t,
+        q=ys[:, :nv],
+        v=ys[:, nv:],
+        crossed=crossed,
+        crossing_time=float(sol.t_events[0][0]) if crossed else None,
+        min_margin=margins.min(axis=0),
+    )
