@@ -15,7 +15,7 @@ from .errors import (
 )
 from .robot import EXAMPLE_ROBOTS, Robot, example_robot_data_dir
 from .shield import Shield, ShieldedController, ShieldParameters
-from .simulate import ContinuousResult, simulate, simulate_continuous
+from .simulation import ContinuousResult, simulate, simulate_continuous
 from .trajectory import Trajectory
 
 __version__ = "0.1.0"

@@ -288,7 +288,7 @@ class Robot:
         )
 
     @classmethod
-    def from_example(cls, name: str, **kwargs: Any) -> Robot:
+    def from_example(cls, name: str, /, **kwargs: Any) -> Robot:
         """Load a model of the installed ``example-robot-data`` by name.
 
         ``name`` is a key of :data:`EXAMPLE_ROBOTS` (``"panda"``, ``"ur5"``, …). The fingers

@@ -40,10 +40,11 @@ Controller = Callable[[float, Array, Array], ArrayLike]
 __all__ = ["Controller", "Shield", "ShieldedController", "ShieldParameters"]
 
 #: Depth into a band (σ) past which the barrier is frozen and the recovery force acts.
-SIGMA_MAX = 1.0 - 1e-4
+SIGMA_MAX = 1.0 - 1e-6
 CORIOLIS_SHARE = 0.0
-COUPLED_BRAKING = 0
-GOVERNOR_STEPS = 5.0
+COUPLING_SHARE = 1.0
+GOVERNOR_STEPS = 2.0
+DAMPING_RATE = 3.0
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,23 @@ class ShieldParameters:
     braking_distance: Array
     band: Array
     damping: Array
+
+
+_Context = tuple[Array, Array, Array, "Array | None", "Array | None", bool]
+_Solver = Callable[[Array, Array, Array, _Context], tuple[Array, Array]]
+
+
+def _largest_fraction(base: Array, full: Array, limit: Array) -> float:
+    """Largest λ in [0, 1] with |base + λ (full − base)| <= limit on every DoF where
+    |base| <= limit (DoFs already over the limit at λ = 0 do not constrain λ)."""
+    lam = 1.0
+    d = full - base
+    for i in np.flatnonzero(np.abs(full) > limit):
+        if abs(base[i]) > limit[i] or d[i] == 0.0:
+            continue
+        bound = (np.sign(d[i]) * limit[i] - base[i]) / d[i]
+        lam = min(lam, max(0.0, float(bound)))
+    return lam
 
 
 def _smoothstep(x: Array) -> Array:
@@ -197,7 +215,7 @@ class Shield:
                 f"band must be in (0, half the joint range]; got {b.tolist()} for ranges {rng_w.tolist()}"
             )
         vref = np.where(np.isfinite(vmax), vmax, np.sqrt(a_brake * b))
-        d = m_max * vref / b if damping is None else self._per_limited(damping, "damping")
+        d = DAMPING_RATE * vref / b if damping is None else self._per_limited(damping, "damping")
         if np.any(d < 0.0):
             raise ConfigurationError(f"damping must be >= 0; got {d.tolist()}")
         self._m_ref = m_max
@@ -271,24 +289,24 @@ class Shield:
             absM.append(np.abs(M[np.ix_(iv, iv)]))
             load.append(np.abs(g[iv]) + CORIOLIS_SHARE * np.abs(cor[iv]))
         m_max = np.maximum(m_max, 1e-9)
-        # largest a (all DoFs braking at once) with sum_j |M_ij| a_j + |g_i| + |c_i| <= effort_i
+        # Braking deceleration when every shielded DoF brakes at once: start from each DoF's own
+        # (effort - gravity)/inertia and scale DoF j by the worst ratio budget/demand over the
+        # rows i it loads noticeably, demand_i = sum_j |M_ij| a_j + |g_i| (over the samples).
         A = np.array(absM)
         L = np.array(load)
         budget = eff[iv]
-        a = np.maximum(budget - g_max, 0.05 * budget) / m_max
-        for _ in range(50):
-            demand = A @ a + L  # (samples, n)
-            ratio = (demand / budget).max(axis=0)
-            if ratio.max() <= 1.0 + 1e-6:
-                break
-            share = (A * a).max(axis=0) / np.maximum(demand.max(axis=0), 1e-12)[:, None]
-            scale = np.ones(n)
-            for i in np.flatnonzero(ratio > 1.0):
-                scale = np.minimum(scale, np.where(share[i] > 0.05, 1.0 / ratio[i] ** 0.5, 1.0))
-            a = a * scale
-        floor = 0.05 * budget / m_max
         naive = np.maximum(budget - g_max, 0.05 * budget) / m_max
-        return m_max, g_max, 1.5 * a_max, naive if COUPLED_BRAKING == 0 else np.maximum(a, floor)
+        coupled = A * naive  # (samples, i, j)
+        demand = coupled.sum(axis=2) + L  # (samples, i)
+        ratio = np.min((budget - L) / np.maximum(demand - L, 1e-12), axis=0)  # (i,)
+        share = (coupled / np.maximum(demand, 1e-12)[:, :, None]).max(axis=0)  # (i, j)
+        fraction = np.ones(n)
+        for j in range(n):
+            rows = share[:, j] > COUPLING_SHARE
+            if rows.any():
+                fraction[j] = min(1.0, float(ratio[rows].min()))
+        a = naive * np.maximum(fraction, 0.05)
+        return m_max, g_max, 1.5 * a_max, a if COUPLING_SHARE < 1.0 else naive
 
     # ------------------------------------------------------------------ validation
     def _vec(self, x: ArrayLike, n: int, what: str) -> Array:
@@ -337,14 +355,16 @@ class Shield:
         return self._k * p, self._sqrt_m * p1, self._sqrt_m * p2 / self._halfrange
 
     # ------------------------------------------------------------------ forces
-    def _input(self, tau: Array, vl: Array, sig: Array) -> Array:
-        """τ_in = sat(τ_nom) − band damping (Proposition pr:diss)."""
+    def _input(self, tau: Array, vl: Array, sig: Array, ql: Array, f1: Array | None = None) -> Array:
+        """τ_in = sat(τ_nom) − band damping (Proposition pr:diss): the metric-weighted
+        ``c(σ) (m + f'²) v``, dissipative in the complete metric."""
         if self.clip:
             tau_in = np.minimum(np.maximum(tau, self._neg_effort), self._effort)
         else:
             tau_in = tau.copy()
         if sig.max() > 0.0:
-            tau_in[self._iv] -= self._damp * _smoothstep(sig) * vl
+            f1 = self._terms(ql)[1] if f1 is None else f1
+            tau_in[self._iv] -= self._damp * _smoothstep(sig) * (self._m_ref + f1 * f1) * vl
         return tau_in
 
     def _caps(self, ql: Array, sig: Array, f1: Array | None) -> tuple[Array, Array]:
@@ -373,7 +393,9 @@ class Shield:
         lo = np.where(upper_side, -vmax, -toward)
         return lo, hi
 
-    def _govern(self, q: Array, v: Array, a: Array, lo: Array, hi: Array) -> tuple[Array, Array] | None:
+    def _govern(
+        self, q: Array, v: Array, a: Array, lo: Array, hi: Array, sig: Array
+    ) -> tuple[Array, Array] | None:
         """Predictive speed governor: the force on the governed DoFs that puts
         ``v + a·dt`` back inside the envelope ``[lo, hi]`` at the next control step.
         Returns ``(force on limited DoFs, acceleration change (nv,))`` or ``None``."""
@@ -397,7 +419,7 @@ class Shield:
     # ------------------------------------------------------------------ public API
     def acceleration(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
         r"""The closed-loop (complete system's) acceleration :math:`\ddot q`, ``(nv,)`` [rad/s²]."""
-        return self._step(*self._check(q, v, tau_nominal), want_a=True)
+        return self._shielded(*self._check(q, v, tau_nominal), self._solve_fast)[1]
 
     def torque(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
         r"""The torque to send to the robot for one control step, ``(nv,)`` [N·m].
@@ -406,30 +428,73 @@ class Shield:
         its speed stays below its velocity limit over the next control period (and
         ``tau_nominal`` is within the effort limits).
         """
-        return self._step(*self._check(q, v, tau_nominal), want_a=False)
+        qa, va, ta = self._check(q, v, tau_nominal)
+        assert ta is not None
+        iv = self._iv
+        ql = qa[self._iq]
+        sig = (np.abs(ql - self._center) - self._inner) / self._band
+        if self._banded and sig.max() <= 0.0:
+            vl = va[iv]
+            if not (self.govern_velocity and (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()):
+                if not self.clip:
+                    return ta.copy()
+                return np.minimum(np.maximum(ta, self._neg_effort), self._effort)
+        return self._shielded(qa, va, ta, self._solve_fast)[0]
 
-    def _step(self, q: Array, v: Array, tau: Array | None, want_a: bool) -> Array:
+    def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        r"""Reference implementation of :meth:`torque` by dense linear algebra: builds
+        :math:`J`, :math:`\dot J \dot q`, :math:`\tilde M = M + J^\top J` with
+        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves."""
+        return self._shielded(*self._check(q, v, tau_nominal), self._solve_dense)[0]
+
+    def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        """Dense reference for :meth:`acceleration`."""
+        return self._shielded(*self._check(q, v, tau_nominal), self._solve_dense)[1]
+
+    def _shielded(self, q: Array, v: Array, tau: Array | None, solve: _Solver) -> tuple[Array, Array]:
+        """The whole step: input forces, the complete closed loop with the speed governor,
+        and the effort budget. Returns ``(tau, a)``.
+
+        Effort budget: when the torque would exceed an effort limit, the nominal input is
+        blended toward gravity compensation, ``g + λ (τ_nom − g)``, with the largest
+        ``λ ∈ [0, 1]`` that fits, so the barrier's braking gets the effort first; what still
+        exceeds is clipped.
+        """
         assert tau is not None
         iv = self._iv
         ql = q[self._iq]
         vl = v[iv]
         sig = (np.abs(ql - self._center) - self._inner) / self._band
         active = not self._banded or sig.max() > 0.0
-        tau_in = self._input(tau, vl, sig)
+        f1 = f2 = None
+        if active:
+            f1, f2 = self._terms(ql)[1:]
+        near = active or (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
+        governed = (self.govern_velocity and near) or (active and (sig >= SIGMA_MAX).any())
+        ctx = (ql, vl, sig, f1, f2, governed)
+        tau_in = self._input(tau, vl, sig, ql, f1)
+        tau_out, a = solve(q, v, tau_in, ctx)
+        if self.clip and (np.abs(tau_out) > self._effort).any():
+            g = np.array(pin.computeGeneralizedGravity(self._model, self._data, q))
+            tau_in_g = self._input(g, vl, sig, ql, f1)
+            tau_g, _ = solve(q, v, tau_in_g.copy(), ctx)
+            lam = _largest_fraction(tau_g, tau_out, self._effort)
+            if lam < 1.0:
+                tau_out, a = solve(q, v, tau_in_g + lam * (tau_in - tau_in_g), ctx)
+        return self._saturate(tau_out), a
+
+    def _solve_fast(self, q: Array, v: Array, tau_in: Array, ctx: _Context) -> tuple[Array, Array]:
+        ql, vl, sig, f1, f2, governed = ctx
+        iv = self._iv
         model = self._model
-        if not active:
-            near = self.govern_velocity and (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
-            if not near and not want_a:
-                return tau_in
+        if f1 is None or f2 is None:
             a = np.array(pin.aba(model, self._data, q, v, tau_in))
-            if near:
-                lo, hi = self._caps(ql, sig, None)
-                gov = self._govern(q, v, a, lo, hi)
+            if governed:
+                gov = self._govern(q, v, a, *self._caps(ql, sig, None), sig)
                 if gov is not None:
                     tau_in[iv] += gov[0]
                     a += gov[1]
-            return a if want_a else self._saturate(tau_in)
-        f1, f2 = self._terms(ql)[1:]
+            return tau_in, a
         vv = vl * vl
         rhs = tau_in.copy()
         rhs[iv] -= f1 * f2 * vv  # J^T Jdot v = f' f'' v²
@@ -438,74 +503,54 @@ class Shield:
         model.armature = arm
         try:
             a = np.array(pin.aba(model, self._data, q, v, rhs))
-            if self.govern_velocity or (sig >= SIGMA_MAX).any():
-                lo, hi = self._caps(ql, sig, f1)
-                gov = self._govern(q, v, a, lo, hi)
+            if governed:
+                gov = self._govern(q, v, a, *self._caps(ql, sig, f1), sig)
                 if gov is not None:
                     tau_in[iv] += gov[0]
                     a += gov[1]
         finally:
             model.armature = self._armature0
-        if want_a:
-            return a
         tau_in[iv] -= f1 * (f1 * a[iv] + f2 * vv)
-        return self._saturate(tau_in)
+        return tau_in, a
 
-    def _saturate(self, tau: Array) -> Array:
-        if self.clip:
-            np.minimum(np.maximum(tau, self._neg_effort, out=tau), self._effort, out=tau)
-        return tau
-
-    def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
-        r"""Reference implementation of :meth:`torque` by dense linear algebra: builds
-        :math:`J`, :math:`\dot J \dot q`, :math:`\tilde M = M + J^\top J` with
-        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves."""
-        qa, va, ta = self._check(q, v, tau_nominal)
-        assert ta is not None
-        tau, _ = self._dense(qa, va, ta)
-        return self._saturate(tau)
-
-    def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
-        """Dense reference for :meth:`acceleration`."""
-        qa, va, ta = self._check(q, v, tau_nominal)
-        assert ta is not None
-        return self._dense(qa, va, ta)[1]
-
-    def _dense(self, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
+    def _solve_dense(self, q: Array, v: Array, tau_in: Array, ctx: _Context) -> tuple[Array, Array]:
+        ql, vl, sig, f1, f2, governed = ctx
         nv = self.robot.nv
         iv = self._iv
-        ql = q[self._iq]
-        vl = v[iv]
-        sig = (np.abs(ql - self._center) - self._inner) / self._band
-        tau_in = self._input(tau, vl, sig)
-        _, f1, f2 = self._terms(ql)
+        f1d = np.zeros(iv.size) if f1 is None else f1
+        f2d = np.zeros(iv.size) if f2 is None else f2
         J = np.zeros((iv.size, nv))
-        J[np.arange(iv.size), iv] = f1
-        jdv = f2 * vl * vl
-        Mt = self.metric(q)
+        J[np.arange(iv.size), iv] = f1d
+        jdv = f2d * vl * vl
+        Mt = self._metric_from(q, f1d)
         h = pin.nonLinearEffects(self._model, self._data, q, v)
         a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
-        active = not self._banded or sig.max() > 0.0
-        near = (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
-        if (self.govern_velocity and (active or near)) or (sig >= SIGMA_MAX).any():
-            lo, hi = self._caps(ql, sig, f1 if active else None)
+        if governed:
+            lo, hi = self._caps(ql, sig, f1)
             vn = vl + a[iv] * self.control_dt
             target = np.clip(vn, lo, hi)
             g = np.flatnonzero(target != vn)
             if g.size:
                 minv = np.linalg.inv(Mt)
                 cols = iv[g]
-                force = np.linalg.solve(minv[np.ix_(cols, cols)], (target[g] - vn[g]) / self.control_dt)
-                tau_in[cols] += force
+                da = (target[g] - vn[g]) / (GOVERNOR_STEPS * self.control_dt)
+                tau_in[cols] += np.linalg.solve(minv[np.ix_(cols, cols)], da)
                 a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
         return tau_in - J.T @ (J @ a + jdv), a
 
     def metric(self, q: ArrayLike) -> Array:
         r"""The complete metric :math:`\tilde M(q) = M(q) + J^\top J`, ``(nv, nv)`` [kg·m²]."""
         qa = self._vec(q, self.robot.nq, "q")
-        pin.crba(self._model, self._data, qa)
+        return self._metric_from(qa, self._terms(qa[self._iq])[1])
+
+    def _saturate(self, tau: Array) -> Array:
+        if self.clip:
+            np.minimum(np.maximum(tau, self._neg_effort, out=tau), self._effort, out=tau)
+        return tau
+
+    def _metric_from(self, q: Array, f1: Array) -> Array:
+        pin.crba(self._model, self._data, q)
         M = np.triu(self._data.M) + np.triu(self._data.M, 1).T
-        _, f1, _ = self._terms(qa[self._iq])
         M[self._iv, self._iv] += f1 * f1
         return M
 

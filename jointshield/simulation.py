@@ -63,6 +63,7 @@ def simulate(
     delay: int = 0,
     seed: int | None = None,
     label: str = "",
+    stop_on_violation: bool = False,
 ) -> Trajectory:
     """Run ``controller`` on the robot in a zero-order-hold loop.
 
@@ -94,6 +95,9 @@ def simulate(
         Seed of the noise.
     label:
         Stored in ``Trajectory.meta["label"]``.
+    stop_on_violation:
+        End the run at the first control period in which a limit was crossed (the
+        trajectory is truncated there); useful for unshielded runs that would diverge.
     """
     q, v = _state(robot, q0, v0)
     if not (math.isfinite(duration) and duration > 0.0):
@@ -172,6 +176,11 @@ def simulate(
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             raise InvalidInputError(f"the plant diverged at t={T[k + 1]:.6g} (non-finite state)")
         Q[k + 1], V[k + 1], MAR[k + 1] = q, v, worst
+        if stop_on_violation and bool((worst < 0.0).any()):
+            n = k + 1
+            T, Q, V, NOM, TAU, APP, MAR = (x[: n + 1].copy() for x in (T, Q, V, NOM, TAU, APP, MAR))
+            NOM[-1] = TAU[-1] = APP[-1] = np.nan
+            break
     meta = {
         "robot": robot.name,
         "control_dt": control_dt,
