@@ -1,6 +1,6 @@
 """jointshield: joint limits that hold under torque control, by metric completion."""
 
-from .barriers import Arcsin, Atanh, Banded, Barrier, Log, band_envelope, band_profile
+from .barriers import Arcsin, Atanh, Banded, Barrier, Log, band_envelope, band_profile, band_slopes
 from .controllers import BangBang, ComputedTorque, Controller, GravityCompensation, JointPD, ZeroTorque
 from .errors import (
     ActuationError,
@@ -50,6 +50,7 @@ __all__ = [
     "ZeroTorque",
     "band_envelope",
     "band_profile",
+    "band_slopes",
     "example_robot_data_dir",
     "simulate",
     "simulate_continuous",

@@ -34,7 +34,7 @@ from .errors import ConfigurationError
 
 Array = NDArray[np.float64]
 
-__all__ = ["Arcsin", "Atanh", "Banded", "Barrier", "Log", "band_envelope", "band_profile"]
+__all__ = ["Arcsin", "Atanh", "Banded", "Barrier", "Log", "band_envelope", "band_profile", "band_slopes"]
 
 
 class Barrier(ABC):
@@ -121,6 +121,18 @@ def band_envelope(sigma: ArrayLike) -> Array:
     return 1.0 - x * x * x * (4.0 - 3.0 * x)
 
 
+def band_slopes(sigma: ArrayLike) -> tuple[Array, Array]:
+    r""":math:`(P'(\sigma), P''(\sigma))` of :func:`band_profile` alone, without the quadrature
+    for :math:`P` (the shield's per-step path)."""
+    x = np.maximum(np.asarray(sigma, dtype=float), 0.0)
+    r = 1.0 - x
+    quad = 1.0 + x * (2.0 + 3.0 * x)
+    root = np.sqrt(4.0 - 3.0 * x)
+    sq = np.sqrt(x)
+    sqq = np.sqrt(quad)
+    return x * sq * root / (r * sqq), 6.0 * sq / (r * r * quad * sqq * root)
+
+
 def band_profile(sigma: ArrayLike) -> tuple[Array, Array, Array]:
     r"""The band profile :math:`P(\sigma)` on the depth :math:`\sigma \in [0, 1)` into a band.
 
@@ -140,12 +152,8 @@ def band_profile(sigma: ArrayLike) -> tuple[Array, Array, Array]:
     :math:`\sigma \to 1` (proper). Negative depths give zeros.
     """
     x = np.maximum(np.asarray(sigma, dtype=float), 0.0)
-    r = 1.0 - x
-    quad = 1.0 + x * (2.0 + 3.0 * x)
-    root = np.sqrt(4.0 - 3.0 * x)
+    p1, p2 = band_slopes(x)
     sq = np.sqrt(x)
-    p1 = x * sq * root / (r * np.sqrt(quad))
-    p2 = 6.0 * sq / (r * r * quad * np.sqrt(quad) * root)
     u = sq[..., None] * 0.5 * (_GL_X + 1.0)
     u2 = u * u
     integrand = 2.0 * u2 * u2 * np.sqrt((4.0 - 3.0 * u2) / (1.0 + 2.0 * u2 + 3.0 * u2 * u2)) / (1.0 - u2)

@@ -291,17 +291,17 @@ class Robot:
     def from_example(cls, name: str, /, **kwargs: Any) -> Robot:
         """Load a model of the installed ``example-robot-data`` by name.
 
-        ``name`` is a key of :data:`EXAMPLE_ROBOTS` (``"panda"``, ``"ur5"``, …). The fingers
+        ``example`` is a key of :data:`EXAMPLE_ROBOTS` (``"panda"``, ``"ur5"``, …). The fingers
         and grippers listed there are locked; ``kwargs`` go to :meth:`from_urdf` and replace
         those defaults.
         """
-        if name not in EXAMPLE_ROBOTS:
-            raise UnknownRobotError(name, EXAMPLE_ROBOTS)
-        spec = EXAMPLE_ROBOTS[name]
+        if example not in EXAMPLE_ROBOTS:
+            raise UnknownRobotError(example, EXAMPLE_ROBOTS)
+        spec = EXAMPLE_ROBOTS[example]
         root = example_robot_data_dir()
         urdf = root / spec.urdf
         kwargs.setdefault("locked_joints", spec.locked)
-        kwargs.setdefault("name", name)
+        kwargs.setdefault("name", example)
         return cls.from_urdf(urdf, [str(root.parent.parent), str(root.parent), str(root)], **kwargs)
 
     @classmethod
@@ -348,7 +348,7 @@ class Robot:
         if s in EXAMPLE_ROBOTS:
             return cls.from_example(s)
         profiles = [x.stem for x in profiles_dir().glob("*.toml")]
-        raise UnknownRobotError(s, [*EXAMPLE_ROBOTS, *profiles])
+        raise UnknownRobotError(s, dict.fromkeys([*EXAMPLE_ROBOTS, *profiles]))
 
     # ------------------------------------------------------------------ helpers
     @staticmethod

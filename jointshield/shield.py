@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .barriers import Banded, Barrier, band_profile
+from .barriers import Banded, Barrier, band_profile, band_slopes
 from .errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
 from .robot import Robot
 
@@ -338,16 +338,18 @@ class Shield:
         r"""Return :math:`(f, f', f'')` of the per-joint maps, each ``(nv,)`` [zeros on DoFs
         that are not shielded]. Depths beyond ``SIGMA_MAX`` are evaluated at ``SIGMA_MAX``."""
         qa = np.asarray(q, dtype=float)[self._iq]
-        f, f1, f2 = self._terms(qa)
+        f, f1, f2 = self._terms(qa, value=True)
+        assert f is not None
         return self._scatter(f), self._scatter(f1), self._scatter(f2)
 
-    def _terms(self, ql: Array) -> tuple[Array, Array, Array]:
+    def _terms(self, ql: Array, value: bool = False) -> tuple[Array | None, Array, Array]:
+        """``(f, f', f'')`` on the limited DoFs; ``f`` only when ``value`` (it costs a quadrature)."""
         if self._banded:
             off = ql - self._center
             sig = np.minimum((np.abs(off) - self._inner) / self._band, SIGMA_MAX)
-            p, p1, p2 = band_profile(sig)
-            sgn = np.sign(off)
-            return self._k * self._band / self._halfrange * p, self._sqrt_m * sgn * p1, self._sqrt_m * p2 / self._band
+            p1, p2 = band_slopes(sig)
+            f = self._k * self._band / self._halfrange * band_profile(sig)[0] if value else None
+            return f, self._sqrt_m * np.sign(off) * p1, self._sqrt_m * p2 / self._band
         s = (ql - self._center) / self._halfrange
         smax = 1.0 - (1.0 - SIGMA_MAX) * np.min(self._band / self._halfrange)
         s = np.clip(s, -smax, smax)
@@ -435,7 +437,7 @@ class Shield:
         sig = (np.abs(ql - self._center) - self._inner) / self._band
         if self._banded and sig.max() <= 0.0:
             vl = va[iv]
-            if not (self.govern_velocity and (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()):
+            if not (self.govern_velocity and (np.abs(vl) > self._vcap).any()):
                 if not self.clip:
                     return ta.copy()
                 return np.minimum(np.maximum(ta, self._neg_effort), self._effort)
@@ -469,7 +471,7 @@ class Shield:
         f1 = f2 = None
         if active:
             f1, f2 = self._terms(ql)[1:]
-        near = active or (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
+        near = active or (np.abs(vl) > self._vcap).any()
         governed = (self.govern_velocity and near) or (active and (sig >= SIGMA_MAX).any())
         ctx = (ql, vl, sig, f1, f2, governed)
         tau_in = self._input(tau, vl, sig, ql, f1)

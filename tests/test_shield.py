@@ -48,9 +48,9 @@ def gravity_fd(r: js.Robot, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
     for i in range(r.nv):
         e = np.zeros(r.nv)
         e[i] = h
-        out[i] = (pin.computePotentialEnergy(r.model, data, q + e) - pin.computePotentialEnergy(r.model, data, q - e)) / (
-            2.0 * h
-        )
+        out[i] = (
+            pin.computePotentialEnergy(r.model, data, q + e) - pin.computePotentialEnergy(r.model, data, q - e)
+        ) / (2.0 * h)
     return out
 
 
@@ -91,7 +91,7 @@ def _states(name: str, options: dict[str, bool], over_budget: bool, count: int =
     r = robot(name)
     shield = js.Shield(r, **options)
     unclipped = js.Shield(r, **{**options, "clip": False})
-    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    rng = np.random.default_rng(sum(map(ord, name)))
     found = 0
     for _ in range(40 * count):
         q, v, tau = near_limit_state(r, shield, rng)
