@@ -805,7 +805,8 @@ def plot(
             q, v = np.asarray(tr.q)[sel], np.asarray(tr.v)[sel]
             e = np.array([shield.energy(qk, vk) for qk, vk in zip(q, v, strict=True)])
             axe.plot(np.asarray(tr.t)[sel], e, color=colours[k % len(colours)], lw=1.2, label=label, gid="energy")
-        axe.set_ylabel("E [J]", fontsize=8)
+        axe.set_yscale("symlog", linthresh=1.0)
+        axe.set_ylabel("E [J] (symlog)", fontsize=8)
         axe.set_title("energy of the complete system", fontsize=10)
         axe.tick_params(labelsize=7)
         axe.grid(alpha=0.3)

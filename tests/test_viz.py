@@ -1,0 +1,232 @@
+"""HTML export in real headless Chromium, figures read back from matplotlib, the view command."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import jointshield as js
+from jointshield import viz
+
+BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome")
+
+
+def _browser() -> str | None:
+    for name in BROWSERS:
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def _screenshot(html: Path, fragment: str, out: Path) -> np.ndarray:
+    """Render ``html#fragment`` in headless Chromium with the network disabled; return RGB pixels."""
+    exe = _browser()
+    if exe is None:
+        pytest.skip(f"no Chromium executable found (looked for {', '.join(BROWSERS)}); install chromium")
+    with tempfile.TemporaryDirectory() as profile:
+        cmd = [
+            exe,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--use-gl=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--proxy-server=127.0.0.1:9",
+            "--proxy-bypass-list=<-loopback>",
+            f"--user-data-dir={profile}",
+            "--window-size=800,600",
+            f"--screenshot={out}",
+            "--virtual-time-budget=6000",
+            html.resolve().as_uri() + "#" + fragment,
+        ]
+        subprocess.run(cmd, capture_output=True, timeout=180, check=False)
+    assert out.is_file(), f"Chromium wrote no screenshot for {html.name}#{fragment}"
+    return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
+
+
+def _changed(a: np.ndarray, b: np.ndarray, tol: int = 40) -> float:
+    """Share of pixels whose colour differs by more than ``tol`` in some channel."""
+    assert a.shape == b.shape
+    return float(np.mean(np.abs(a - b).max(axis=2) > tol))
+
+
+def _red(img: np.ndarray) -> float:
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return float(np.mean((r > 150) & (g < 70) & (b < 70)))
+
+
+# ---------------------------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def panda() -> js.Robot:
+    return js.Robot.from_example("panda")
+
+
+@pytest.fixture(scope="module")
+def panda_runs(panda: js.Robot) -> tuple[js.Shield, dict[str, js.Trajectory]]:
+    shield = js.Shield(panda)
+    q0 = panda.neutral()
+    target = q0.copy()
+    target[panda.q_index[panda.limited]] = panda.upper[panda.limited] + 0.3
+    pd = js.JointPD(panda, target)
+    runs = {
+        "shielded": js.simulate(panda, shield.wrap(pd), q0, None, 1.2, 1e-3, label="shielded"),
+        "unshielded": js.simulate(panda, pd, q0, None, 1.2, 1e-3, label="unshielded"),
+    }
+    return shield, runs
+
+
+@pytest.fixture(scope="module")
+def planar() -> js.Robot:
+    return js.Robot.from_profile("planar3")
+
+
+@pytest.fixture(scope="module")
+def planar_run(planar: js.Robot) -> js.Trajectory:
+    q0 = planar.neutral()
+    return js.simulate(planar, js.JointPD(planar, planar.upper + 0.3, kp=50.0, kd=5.0), q0, None, 1.5, 1e-3)
+
+
+# ---------------------------------------------------------------------------------------------- HTML
+def test_panda_html_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> None:
+    shield, runs = panda_runs
+    html = tmp_path / "panda.html"
+    res = viz.export_html(panda, runs, html, shield=shield)
+    assert res.path == html and res.size_bytes == html.stat().st_size > 100_000
+    assert res.frames == 37 and res.duration == pytest.approx(1.2)
+
+    t_late = 1.0
+    k = int(np.searchsorted(runs["unshielded"].t, t_late))
+    assert runs["unshielded"].margin[k].min() < 0.0  # the unshielded arm is past a limit then
+
+    empty = _screenshot(html, "t=0.1&hide=1&overlay=0", tmp_path / "empty.png")
+    early = _screenshot(html, "t=0.1&overlay=0&colors=0", tmp_path / "early.png")
+    late = _screenshot(html, f"t={t_late}&overlay=0&colors=0", tmp_path / "late.png")
+    coloured = _screenshot(html, f"t={t_late}&overlay=0", tmp_path / "coloured.png")
+
+    # the viewer rendered a scene (sky gradient and grid), not a blank page
+    assert empty.std() > 10.0
+    # the robots are in view: a meaningful share of pixels differs from the empty scene
+    assert _changed(early, empty) > 0.008
+    # the animation moves: two times differ with the colour coding and overlays off
+    assert _changed(early, late) > 0.005
+    # colour coding: links of joints past their limit are red
+    assert _red(coloured) > 0.003 > _red(late)
+
+
+def test_planar3_html_primitive_geometry(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
+    html = tmp_path / "planar3.html"
+    res = viz.export_html(planar, planar_run, html, fps=20)
+    assert res.frames == 31
+    empty = _screenshot(html, "t=0&hide=1&overlay=0", tmp_path / "empty.png")
+    start = _screenshot(html, "t=0&overlay=0&colors=0", tmp_path / "start.png")
+    later = _screenshot(html, "t=1.2&overlay=0&colors=0", tmp_path / "later.png")
+    assert _changed(start, empty) > 0.005
+    assert _changed(start, later) > 0.005
+
+
+def test_html_is_self_contained(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
+    html = tmp_path / "p.html"
+    viz.export_html(planar, {"a": planar_run, "b": planar_run}, html, compress=False)
+    text = html.read_text()
+    assert not re.search(r"<script[^>]+src=|<link[^>]+href=|<img[^>]+src=", text)
+    data = json.loads(re.search(r'id="jointshield-data">(.*?)</script>', text, re.S).group(1))
+    assert [r["label"] for r in data["robots"]] == ["a", "b"]
+    assert data["fps"] == 30.0 and data["duration"] == pytest.approx(1.5)
+    # the two arms stand apart and the second clones the first one's visuals
+    assert not np.allclose(data["robots"][0]["anchor"], data["robots"][1]["anchor"])
+    assert len(data["clones"]) == 3
+    # a joint driven past its limit is marked red ("2") from some frame on
+    states = [g["states"] for g in data["robots"][0]["geoms"]]
+    assert any("2" in s for s in states)
+
+
+def test_export_errors_and_no_mutation(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
+    q_before = planar_run.q.copy()
+    meta_before = dict(planar_run.meta)
+    with pytest.raises(js.ConfigurationError, match="fps"):
+        viz.export_html(planar, planar_run, tmp_path / "x.html", fps=0)
+    with pytest.raises(js.InvalidInputError, match="label"):
+        viz.export_html(planar, {"a/b": planar_run}, tmp_path / "x.html")
+    with pytest.raises(js.InvalidInputError, match="empty"):
+        viz.export_html(planar, {}, tmp_path / "x.html")
+    bad = js.Trajectory(
+        **{k: getattr(planar_run, k) for k in ("t", "v", "tau_nominal", "tau", "tau_applied", "margin")},
+        q=planar_run.q[:, :2],
+    )
+    with pytest.raises(js.InvalidInputError, match="shape"):
+        viz.export_html(planar, bad, tmp_path / "x.html")
+    viz.export_html(planar, planar_run, tmp_path / "ok.html")
+    np.testing.assert_array_equal(planar_run.q, q_before)
+    assert planar_run.meta == meta_before
+    assert not hasattr(planar.model, "jointshield")
+
+
+# ---------------------------------------------------------------------------------------------- figures
+def _patch_y(patch) -> tuple[float, float]:
+    ys = patch.get_path().transformed(patch.get_patch_transform()).vertices[:, 1]
+    return float(ys.min()), float(ys.max())
+
+
+def test_plot_png_limits_bands_energy(tmp_path: Path, panda: js.Robot, panda_runs) -> None:
+    shield, runs = panda_runs
+    png = tmp_path / "fig.png"
+    fig = viz.plot(runs, panda, png, shield=shield)
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert img.shape[0] > 500 and len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # written and not blank
+    band = shield.parameters.band
+    assert len(fig.axes) == 2 * panda.nv + 1
+    for i in range(panda.nv):
+        ax = fig.axes[2 * i]
+        lower = [ln for ln in ax.get_lines() if ln.get_gid() == "lower_limit"]
+        upper = [ln for ln in ax.get_lines() if ln.get_gid() == "upper_limit"]
+        assert len(lower) == len(upper) == 1
+        np.testing.assert_allclose(lower[0].get_ydata(), panda.lower[i])
+        np.testing.assert_allclose(upper[0].get_ydata(), panda.upper[i])
+        spans = sorted(_patch_y(p) for p in ax.patches if p.get_gid() == "band")
+        np.testing.assert_allclose(
+            spans, [(panda.lower[i], panda.lower[i] + band[i]), (panda.upper[i] - band[i], panda.upper[i])]
+        )
+        # the position curve is the trajectory's
+        curve = ax.get_lines()[0]
+        np.testing.assert_allclose(curve.get_ydata(), runs["shielded"].q[:, panda.q_index[i]])
+    energy = [ln for ln in fig.axes[-1].get_lines() if ln.get_gid() == "energy"]
+    assert len(energy) == 2
+    tr = runs["shielded"]
+    assert energy[0].get_ydata()[0] == pytest.approx(shield.energy(tr.q[0], tr.v[0]))
+
+
+def test_plot_formats(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
+    fig = viz.plot(planar_run, planar, tmp_path / "fig.svg")
+    assert (tmp_path / "fig.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
+    assert len(fig.axes) == 2 * planar.nv  # no shield: no energy panel
+    assert not [p for ax in fig.axes for p in ax.patches if p.get_gid() == "band"]
+    viz.plot(planar_run, planar, tmp_path / "fig.pdf")
+    assert (tmp_path / "fig.pdf").read_bytes().startswith(b"%PDF")
+    with pytest.raises(js.ConfigurationError, match=r"\.png, \.svg, \.pdf"):
+        viz.plot(planar_run, planar, tmp_path / "fig.jpg")
+
+
+# ---------------------------------------------------------------------------------------------- CLI
+def test_view_main(tmp_path: Path, planar_run: js.Trajectory, capsys) -> None:
+    run = planar_run.save(tmp_path / "run.npz")
+    html, png = tmp_path / "out.html", tmp_path / "out.png"
+    assert viz.view_main([str(run), "--html", str(html), "--plot", str(png)]) == 0
+    assert html.stat().st_size > 10_000 and png.stat().st_size > 10_000
+    assert "wrote" in capsys.readouterr().out
+    assert viz.view_main([str(run), "--robot", "no_such_robot", "--plot", str(png)]) == 2
+    assert "no_such_robot" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        viz.view_main([str(run)])
