@@ -1,0 +1,51 @@
+"""Run a 5 s, 1 kHz Panda demo shielded and unshielded, export HTML and PNG, print time and size."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import jointshield as js
+from jointshield import viz
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--duration", type=float, default=5.0, help="length of each run [s] (default 5)")
+    parser.add_argument("--output", default="panda_export", help="output directory (default panda_export)")
+    args = parser.parse_args()
+
+    robot = js.Robot.from_example("panda")
+    shield = js.Shield(robot)
+    q0 = robot.neutral()
+    target = q0.copy()
+    target[robot.q_index[robot.limited]] = robot.upper[robot.limited] + 0.3  # 0.3 rad past every upper limit
+    pd = js.JointPD(robot, target)
+
+    start = time.perf_counter()
+    runs = {
+        "shielded": js.simulate(robot, shield.wrap(pd), q0, None, args.duration, 1e-3, label="shielded"),
+        "unshielded": js.simulate(robot, pd, q0, None, args.duration, 1e-3, label="unshielded"),
+    }
+    sim_s = time.perf_counter() - start
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    for label, tr in runs.items():
+        tr.save(out / f"{label}.npz")
+        print(f"{label:>10}: min margin {tr.min_margin.min():+.3f} rad, violated: {tr.violated}")
+
+    start = time.perf_counter()
+    res = viz.export_html(robot, runs, out / "panda.html", shield=shield)
+    html_s = time.perf_counter() - start
+    start = time.perf_counter()
+    viz.plot(runs, robot, out / "panda.png", shield=shield)
+    plot_s = time.perf_counter() - start
+
+    print(f"simulation: {sim_s:.1f} s for 2 x {args.duration:g} s at 1 kHz")
+    print(f"HTML export: {html_s:.2f} s, {res.size_bytes / 1e6:.2f} MB, {res.frames} frames, {res.duration:.2f} s -> {res.path}")
+    print(f"figure: {plot_s:.2f} s -> {out / 'panda.png'}")
+
+
+if __name__ == "__main__":
+    main()
