@@ -43,7 +43,8 @@ def main() -> None:
     plot_s = time.perf_counter() - start
 
     print(f"simulation: {sim_s:.1f} s for 2 x {args.duration:g} s at 1 kHz")
-    print(f"HTML export: {html_s:.2f} s, {res.size_bytes / 1e6:.2f} MB, {res.frames} frames, {res.duration:.2f} s -> {res.path}")
+    size_mb = res.size_bytes / 1e6
+    print(f"HTML export: {html_s:.2f} s, {size_mb:.2f} MB, {res.frames} frames, {res.duration:.2f} s -> {res.path}")
     print(f"figure: {plot_s:.2f} s -> {out / 'panda.png'}")
 
 

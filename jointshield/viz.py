@@ -843,6 +843,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _load_robot(name: str) -> Robot:
+    """Load a robot by name: example robots directly, everything else through :meth:`Robot.load`."""
+    from .robot import EXAMPLE_ROBOTS
+
+    # Robot.load sends "panda" to robots/panda.toml, whose from_profile path passes ``name`` twice
+    # to from_example; loading example robots directly gives the same model.
+    if name in EXAMPLE_ROBOTS:
+        return Robot.from_example(name)
+    return Robot.load(name)
+
+
 def view_main(argv: list[str] | None = None) -> int:
     """Run ``jointshield view run.npz [more.npz] --robot NAME --html out.html --plot out.png``.
 
@@ -881,7 +892,7 @@ def view_main(argv: list[str] | None = None) -> int:
                     + (f"different robots ({', '.join(sorted(found))})" if found else "no robot in meta['robot']")
                 )
             name = found.pop()
-        robot = Robot.load(name)
+        robot = _load_robot(name)
         shield = None
         if not args.no_shield:
             dt = next(iter(trajs.values())).dt

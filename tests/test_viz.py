@@ -230,3 +230,11 @@ def test_view_main(tmp_path: Path, planar_run: js.Trajectory, capsys) -> None:
     assert "no_such_robot" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         viz.view_main([str(run)])
+
+
+def test_view_main_panda_by_meta_name(tmp_path: Path, panda_runs) -> None:
+    _, runs = panda_runs
+    files = [str(tr.save(tmp_path / f"{label}.npz")) for label, tr in runs.items()]
+    png = tmp_path / "panda.png"
+    assert viz.view_main([*files, "--plot", str(png)]) == 0  # robot from meta["robot"] == "panda"
+    assert png.stat().st_size > 10_000
