@@ -17,6 +17,7 @@ from .robot import EXAMPLE_ROBOTS, Robot, example_robot_data_dir
 from .shield import Shield, ShieldedController, ShieldParameters
 from .simulation import ContinuousResult, simulate, simulate_continuous
 from .trajectory import Trajectory
+from .viz import ExportResult, export_html, plot
 
 __version__ = "0.1.0"
 
@@ -32,6 +33,7 @@ __all__ = [
     "ConfigurationError",
     "ContinuousResult",
     "Controller",
+    "ExportResult",
     "GravityCompensation",
     "InvalidInputError",
     "JointPD",
@@ -52,6 +54,8 @@ __all__ = [
     "band_profile",
     "band_slopes",
     "example_robot_data_dir",
+    "export_html",
+    "plot",
     "simulate",
     "simulate_continuous",
 ]

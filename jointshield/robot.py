@@ -291,17 +291,17 @@ class Robot:
     def from_example(cls, name: str, /, **kwargs: Any) -> Robot:
         """Load a model of the installed ``example-robot-data`` by name.
 
-        ``example`` is a key of :data:`EXAMPLE_ROBOTS` (``"panda"``, ``"ur5"``, …). The fingers
+        ``name`` is a key of :data:`EXAMPLE_ROBOTS` (``"panda"``, ``"ur5"``, …). The fingers
         and grippers listed there are locked; ``kwargs`` go to :meth:`from_urdf` and replace
         those defaults.
         """
-        if example not in EXAMPLE_ROBOTS:
-            raise UnknownRobotError(example, EXAMPLE_ROBOTS)
-        spec = EXAMPLE_ROBOTS[example]
+        if name not in EXAMPLE_ROBOTS:
+            raise UnknownRobotError(name, EXAMPLE_ROBOTS)
+        spec = EXAMPLE_ROBOTS[name]
         root = example_robot_data_dir()
         urdf = root / spec.urdf
         kwargs.setdefault("locked_joints", spec.locked)
-        kwargs.setdefault("name", example)
+        kwargs.setdefault("name", name)
         return cls.from_urdf(urdf, [str(root.parent.parent), str(root.parent), str(root)], **kwargs)
 
     @classmethod
