@@ -22,7 +22,6 @@ from .viz import ExportResult, export_html, plot
 __version__ = "0.1.0"
 
 __all__ = [
-    "EXAMPLE_ROBOTS",
     "ActuationError",
     "Arcsin",
     "Atanh",
@@ -33,6 +32,7 @@ __all__ = [
     "ConfigurationError",
     "ContinuousResult",
     "Controller",
+    "EXAMPLE_ROBOTS",
     "ExportResult",
     "GravityCompensation",
     "InvalidInputError",
