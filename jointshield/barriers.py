@@ -69,7 +69,8 @@ class Barrier(ABC):
 class Arcsin(Barrier):
     r""":math:`\varphi(s) = \arcsin(s)`, the paper's choice. **Not proper**: bounded by
     :math:`\pm\pi/2`, so the augmented metric is not complete and a joint can reach its limit in
-    finite time (with zero speed) and turn back."""
+    finite time (with zero speed) and turn back.
+    """
 
     proper = False
 
@@ -93,7 +94,8 @@ class Atanh(Barrier):
 
 class Log(Barrier):
     r""":math:`\varphi(s) = -\log(1 - s^2)`, even in :math:`s`. Proper: the limit is never
-    reached."""
+    reached.
+    """
 
     proper = True
 
@@ -123,7 +125,8 @@ def band_envelope(sigma: ArrayLike) -> Array:
 
 def band_slopes(sigma: ArrayLike) -> tuple[Array, Array]:
     r""":math:`(P'(\sigma), P''(\sigma))` of :func:`band_profile` alone, without the quadrature
-    for :math:`P` (the shield's per-step path)."""
+    for :math:`P` (the shield's per-step path).
+    """
     x = np.maximum(np.asarray(sigma, dtype=float), 0.0)
     r = 1.0 - x
     quad = 1.0 + x * (2.0 + 3.0 * x)

@@ -7,6 +7,7 @@ Every subcommand returns an exit status; errors raised as
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,8 +30,11 @@ DEMO_OVERSHOOT = 0.3
 
 
 def _target(robot: Robot, where: str, overshoot: float = DEMO_OVERSHOOT) -> np.ndarray:
-    """A PD target ``(nq,)``: every limited DoF ``overshoot`` past its upper or lower limit, or
-    at the middle of its range."""
+    """Return a PD target ``(nq,)``.
+
+    Every limited DoF is ``overshoot`` [rad] past its upper or lower limit, or at the middle of
+    its range.
+    """
     q = robot.neutral()
     lim = robot.limited
     idx = robot.q_index[lim]
@@ -60,7 +64,7 @@ def _fmt(x: float, spec: str = ".4f") -> str:
 
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A GitHub-flavoured Markdown table."""
+    """Format rows as a GitHub-flavoured Markdown table."""
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(headers)]
     line = "| " + " | ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)) + " |"
     rule = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
@@ -109,16 +113,17 @@ def _cmd_demo(args: argparse.Namespace) -> int:
           f"unshielded: {'VIOLATED' if unshielded.violated else 'limits held'}")  # fmt: skip
     if not (args.no_html and args.no_plot):
         try:
-            from . import viz  # type: ignore[attr-defined]
+            viz = importlib.import_module("jointshield.viz")
         except ImportError:
-            viz = None
-        if viz is None:
             print("note: jointshield.viz is not available; skipping demo.html and demo.png")
         else:
+            runs = {"shielded": shielded, "unshielded": unshielded}
             if not args.no_html:
-                paths.append(viz.write_html(robot, [shielded, unshielded], out / "demo.html"))
+                viz.export_html(robot, runs, out / "demo.html", shield=shield)
+                paths.append(out / "demo.html")
             if not args.no_plot:
-                paths.append(viz.plot(robot, [shielded, unshielded], out / "demo.png"))
+                viz.plot(runs, robot, out / "demo.png", shield=shield)
+                paths.append(out / "demo.png")
     for p in paths:
         print(f"wrote {p}")
     return 0
@@ -184,12 +189,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_view(args: argparse.Namespace) -> int:
     try:
-        from .viz import view_main  # type: ignore[attr-defined]
+        viz = importlib.import_module("jointshield.viz")
     except ImportError as exc:
         raise ConfigurationError(
-            "'jointshield view' needs the jointshield.viz module, which is not installed in this version"
+            f"'jointshield view' needs jointshield.viz, which could not be imported: {exc}"
         ) from exc
-    return int(view_main(list(args.args)))
+    return int(viz.view_main(list(args.args)))
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -65,7 +65,9 @@ class JointPD(Controller):
         Add :math:`g(q)` (default on).
     """
 
-    def __init__(self, robot: Robot, q_target: ArrayLike, kp: ArrayLike = 100.0, kd: ArrayLike = 20.0, gravity: bool = True) -> None:
+    def __init__(
+        self, robot: Robot, q_target: ArrayLike, kp: ArrayLike = 100.0, kd: ArrayLike = 20.0, gravity: bool = True
+    ) -> None:
         super().__init__(robot)
         self.q_target = np.array(q_target, dtype=float)
         if self.q_target.shape != (robot.nq,):
@@ -110,7 +112,8 @@ class ComputedTorque(Controller):
 
 class BangBang(Controller):
     """Full effort toward one side: ``tau = sign * effort_limit`` per DoF (``sign`` of
-    ``+1``/``-1``, a scalar or ``(nv,)``). An adversarial nominal controller."""
+    ``+1``/``-1``, a scalar or ``(nv,)``). An adversarial nominal controller.
+    """
 
     def __init__(self, robot: Robot, sign: ArrayLike = 1.0) -> None:
         super().__init__(robot)

@@ -322,7 +322,16 @@ class Robot:
             data = tomllib.loads(p.read_text())
         except tomllib.TOMLDecodeError as exc:
             raise RobotLoadError(f"malformed profile {p}: {exc}", str(p)) from exc
-        allowed = {"name", "urdf", "example", "package_dirs", "locked_joints", "effort_limit", "velocity_limit", "description"}
+        allowed = {
+            "name",
+            "urdf",
+            "example",
+            "package_dirs",
+            "locked_joints",
+            "effort_limit",
+            "velocity_limit",
+            "description",
+        }
         unknown = sorted(set(data) - allowed)
         if unknown:
             raise RobotLoadError(f"profile {p}: unknown keys {unknown}; valid keys are: {sorted(allowed)}", str(p))
@@ -395,7 +404,8 @@ class Robot:
 
     def neutral(self) -> Array:
         """A reference configuration ``(nq,)``: the middle of the limits on limited DoFs,
-        Pinocchio's neutral configuration elsewhere."""
+        Pinocchio's neutral configuration elsewhere.
+        """
         q = pin.neutral(self.model).copy()
         lim = self.limited
         q[self.q_index[lim]] = 0.5 * (self.lower[lim] + self.upper[lim])
@@ -410,7 +420,8 @@ class Robot:
 
     def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> Array:
         """A configuration ``(nq,)`` drawn uniformly inside the limits, ``margin`` (a share of
-        each range) away from them; unlimited revolute DoFs in ``[-π, π]``."""
+        each range) away from them; unlimited revolute DoFs in ``[-π, π]``.
+        """
         q = self.neutral()
         for j in range(1, self.model.njoints):
             jm = self.model.joints[j]

@@ -84,7 +84,8 @@ _Solver = Callable[[Array, Array, Array, _Context], tuple[Array, Array]]
 
 def _largest_fraction(base: Array, full: Array, limit: Array) -> float:
     """Largest λ in [0, 1] with |base + λ (full − base)| <= limit on every DoF where
-    |base| <= limit (DoFs already over the limit at λ = 0 do not constrain λ)."""
+    |base| <= limit (DoFs already over the limit at λ = 0 do not constrain λ).
+    """
     lam = 1.0
     d = full - base
     for i in np.flatnonzero(np.abs(full) > limit):
@@ -166,7 +167,9 @@ class Shield:
         if not np.isfinite(gain) or gain <= 0.0:
             raise ConfigurationError(f"gain must be positive; got {gain!r}")
         if not np.isfinite(band_factor) or band_factor < 1.0:
-            raise ConfigurationError(f"band_factor must be >= 1 (it multiplies the braking distance); got {band_factor!r}")
+            raise ConfigurationError(
+                f"band_factor must be >= 1 (it multiplies the braking distance); got {band_factor!r}"
+            )
         if outside not in ("recover", "raise"):
             raise ConfigurationError(f"outside must be 'recover' or 'raise'; got {outside!r}")
         if barrier is not None and not isinstance(barrier, Barrier):
@@ -181,7 +184,6 @@ class Shield:
         self.govern_velocity = bool(govern_velocity)
         self.outside = outside
         self.gain = float(gain)
-        nv = robot.nv
         self._model = pin.Model(robot.model)
         self._data = self._model.createData()
         self._armature0 = np.array(self._model.armature, dtype=float)
@@ -191,16 +193,13 @@ class Shield:
         bad = lim[~(self._effort[lim] > 0.0) | ~np.isfinite(self._effort[lim])]
         if bad.size:
             names = [robot.dof_names[i] for i in bad]
-            raise LimitsError(
-                f"effort limit missing (zero) for shielded joints {names}; pass effort_limit= to Robot"
-            )
+            raise LimitsError(f"effort limit missing (zero) for shielded joints {names}; pass effort_limit= to Robot")
         self._iv = lim
         self._iq = robot.q_index[lim]
         self._lo = np.array(robot.lower[lim])
         self._up = np.array(robot.upper[lim])
         rng = np.random.default_rng(seed)
         m_max, g_max, a_bound, a_brake = self._bounds(rng, samples)
-        eff = self._effort[lim]
         vmax = self._vmax[lim]
         vmax = np.where((vmax > 0.0) & np.isfinite(vmax), vmax, np.inf)
         rng_w = self._up - self._lo
@@ -266,7 +265,8 @@ class Shield:
         """Over sampled configurations: the largest M_ii, the largest |g_i|, a bound on |q̈_i|
         under any torque within the effort limits (×1.5 for the velocity terms), and the
         braking deceleration every shielded DoF can count on while all of them brake at
-        once, against gravity and the Coriolis torques at the velocity limits."""
+        once, against gravity and the Coriolis torques at the velocity limits.
+        """
         n = self._iv.size
         iv = self._iv
         m_max, g_max, a_max = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -330,13 +330,15 @@ class Shield:
     # ------------------------------------------------------------------ barrier terms
     def depth(self, q: ArrayLike) -> Array:
         r"""Depth :math:`\sigma` into the nearest band per limited DoF, ``(n_limited,)``:
-        ``<= 0`` outside the bands, 1 at the limit, ``> 1`` beyond it."""
+        ``<= 0`` outside the bands, 1 at the limit, ``> 1`` beyond it.
+        """
         qa = np.asarray(q, dtype=float)[self._iq]
         return (np.abs(qa - self._center) - self._inner) / self._band
 
     def barrier_terms(self, q: ArrayLike) -> tuple[Array, Array, Array]:
         r"""Return :math:`(f, f', f'')` of the per-joint maps, each ``(nv,)`` [zeros on DoFs
-        that are not shielded]. Depths beyond ``SIGMA_MAX`` are evaluated at ``SIGMA_MAX``."""
+        that are not shielded]. Depths beyond ``SIGMA_MAX`` are evaluated at ``SIGMA_MAX``.
+        """
         qa = np.asarray(q, dtype=float)[self._iq]
         f, f1, f2 = self._terms(qa, value=True)
         assert f is not None
@@ -359,7 +361,8 @@ class Shield:
     # ------------------------------------------------------------------ forces
     def _input(self, tau: Array, vl: Array, sig: Array, ql: Array, f1: Array | None = None) -> Array:
         """τ_in = sat(τ_nom) − band damping (Proposition pr:diss): the metric-weighted
-        ``c(σ) (m + f'²) v``, dissipative in the complete metric."""
+        ``c(σ) (m + f'²) v``, dissipative in the complete metric.
+        """
         if self.clip:
             tau_in = np.minimum(np.maximum(tau, self._neg_effort), self._effort)
         else:
@@ -372,7 +375,8 @@ class Shield:
     def _caps(self, ql: Array, sig: Array, f1: Array | None) -> tuple[Array, Array]:
         """Speed envelope (lo, hi) per limited DoF [rad/s]: the velocity limit measured in the
         complete metric, ``v_max sqrt(m/(m + f'²))`` toward the near limit, a negative
-        (recovering) cap past the frozen depth."""
+        (recovering) cap past the frozen depth.
+        """
         vmax = self._vcap
         if f1 is None:
             return -vmax, vmax
@@ -395,12 +399,11 @@ class Shield:
         lo = np.where(upper_side, -vmax, -toward)
         return lo, hi
 
-    def _govern(
-        self, q: Array, v: Array, a: Array, lo: Array, hi: Array, sig: Array
-    ) -> tuple[Array, Array] | None:
+    def _govern(self, q: Array, v: Array, a: Array, lo: Array, hi: Array, sig: Array) -> tuple[Array, Array] | None:
         """Predictive speed governor: the force on the governed DoFs that puts
         ``v + a·dt`` back inside the envelope ``[lo, hi]`` at the next control step.
-        Returns ``(force on limited DoFs, acceleration change (nv,))`` or ``None``."""
+        Returns ``(force on limited DoFs, acceleration change (nv,))`` or ``None``.
+        """
         iv = self._iv
         vn = v[iv] + a[iv] * self.control_dt
         target = np.minimum(np.maximum(vn, lo), hi)
@@ -446,7 +449,8 @@ class Shield:
     def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
         r"""Reference implementation of :meth:`torque` by dense linear algebra: builds
         :math:`J`, :math:`\dot J \dot q`, :math:`\tilde M = M + J^\top J` with
-        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves."""
+        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves.
+        """
         return self._shielded(*self._check(q, v, tau_nominal), self._solve_dense)[0]
 
     def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
@@ -472,10 +476,10 @@ class Shield:
         if active:
             f1, f2 = self._terms(ql)[1:]
         near = active or (np.abs(vl) > self._vcap).any()
-        governed = (self.govern_velocity and near) or (active and (sig >= SIGMA_MAX).any())
+        governed = bool((self.govern_velocity and near) or (active and (sig >= SIGMA_MAX).any()))
         ctx = (ql, vl, sig, f1, f2, governed)
         tau_in = self._input(tau, vl, sig, ql, f1)
-        tau_out, a = solve(q, v, tau_in, ctx)
+        tau_out, a = solve(q, v, tau_in.copy(), ctx)
         if self.clip and (np.abs(tau_out) > self._effort).any():
             g = np.array(pin.computeGeneralizedGravity(self._model, self._data, q))
             tau_in_g = self._input(g, vl, sig, ql, f1)
@@ -580,7 +584,8 @@ class Shield:
 
 class ShieldedController:
     """A nominal controller behind a :class:`Shield`; ``last_nominal`` holds the nominal
-    torque of the latest call."""
+    torque of the latest call.
+    """
 
     def __init__(self, shield: Shield, nominal: Controller) -> None:
         self.shield = shield

@@ -122,7 +122,7 @@ def simulate(
     h = control_dt / nsub
     n = int(round(duration / control_dt))
     rng = np.random.default_rng(seed)
-    T = np.arange(n + 1) * control_dt
+    T: Array = np.arange(n + 1, dtype=float) * control_dt
     Q = np.empty((n + 1, robot.nq))
     V = np.empty((n + 1, robot.nv))
     NOM = np.full((n + 1, robot.nv), np.nan)
@@ -178,7 +178,7 @@ def simulate(
         Q[k + 1], V[k + 1], MAR[k + 1] = q, v, worst
         if stop_on_violation and bool((worst < 0.0).any()):
             n = k + 1
-            T, Q, V, NOM, TAU, APP, MAR = (x[: n + 1].copy() for x in (T, Q, V, NOM, TAU, APP, MAR))
+            T, Q, V, NOM, TAU, APP, MAR = (np.array(x[: n + 1], dtype=float) for x in (T, Q, V, NOM, TAU, APP, MAR))
             NOM[-1] = TAU[-1] = APP[-1] = np.nan
             break
     meta = {
@@ -261,8 +261,15 @@ def simulate_continuous(
     event.direction = -1  # type: ignore[attr-defined]
     t_eval = np.linspace(0.0, duration, samples)
     sol = solve_ivp(
-        rhs, (0.0, duration), np.concatenate([q, v]), method="DOP853", t_eval=t_eval,
-        events=event, rtol=rtol, atol=atol, max_step=max_step,
+        rhs,
+        (0.0, duration),
+        np.concatenate([q, v]),
+        method="DOP853",
+        t_eval=t_eval,
+        events=event,
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
     )
     crossed = bool(sol.t_events[0].size)
     ys = sol.y.T

@@ -18,14 +18,8 @@ def test_every_public_name_imports(name: str) -> None:
     assert ns[name] is getattr(js, name)
 
 
-def _isort_key(name: str) -> tuple[int, str]:
-    """The order ruff (RUF022) keeps ``__all__`` in: CONSTANTS, then Classes, then functions."""
-    group = 0 if name.isupper() else 1 if name[0].isupper() else 2
-    return group, name
-
-
 def test_all_is_sorted_and_unique() -> None:
-    assert list(js.__all__) == sorted(js.__all__, key=_isort_key)
+    assert list(js.__all__) == sorted(js.__all__)
     assert len(set(js.__all__)) == len(js.__all__)
 
 

@@ -91,11 +91,11 @@ def test_usage_errors_return_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "invalid choice: 'magic'" in capsys.readouterr().err
 
 
-def test_view_without_viz_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
-    try:
-        import jointshield.viz  # noqa: F401
-    except ImportError:
-        assert main(["view", "run.npz"]) == 2
-        assert "needs the jointshield.viz module" in capsys.readouterr().err
-    else:
-        pytest.skip("jointshield.viz is installed; the viewer is tested with it")
+def test_view_delegates_to_the_viewer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("jointshield.viz")
+    run = tmp_path / "run.npz"
+    assert main(["simulate", "--robot", "planar3", "--duration", "0.1", "--output", str(run)]) == 0
+    figure = tmp_path / "view.png"
+    assert main(["view", str(run), "--robot", "planar3", "--plot", str(figure)]) == 0
+    assert figure.is_file() and figure.stat().st_size > 1000
+    assert main(["view", str(tmp_path / "missing.npz"), "--robot", "planar3", "--plot", str(figure)]) == 2

@@ -114,11 +114,6 @@ def test_fast_path_matches_dense_path(name: str, options: dict[str, bool]) -> No
 
 @pytest.mark.parametrize("name", ["panda", "ur5"])
 @pytest.mark.parametrize("options", [{}, {"govern_velocity": False}], ids=["default", "no-governor"])
-@pytest.mark.xfail(
-    strict=True,
-    reason="Shield._solve_fast writes into its tau_in argument and returns it, and Shield._shielded "
-    "reuses tau_in for the effort-budget blend, so the fast path blends toward a different input",
-)
 def test_fast_path_matches_dense_path_when_the_effort_budget_acts(name: str, options: dict[str, bool]) -> None:
     for shield, q, v, tau in _states(name, options, over_budget=True):
         _close(shield.torque(q, v, tau), shield.torque_dense(q, v, tau), 1e-9)

@@ -61,7 +61,7 @@ class StepCost:
 
 
 def load_bench_robot(name: str) -> Robot:
-    """An example robot by name, or one of :data:`EXTRA_ROBOTS` loaded as a fixed-base model."""
+    """Load an example robot by name, or one of :data:`EXTRA_ROBOTS` as a fixed-base model."""
     if name in EXTRA_ROBOTS:
         return Robot.from_urdf(example_robot_data_dir() / EXTRA_ROBOTS[name], name=name)
     if name not in EXAMPLE_ROBOTS:
@@ -130,7 +130,7 @@ def measure(robot: Robot, repeat: int = 7, number: int | None = None, seed: int 
 
 
 def format_table(results: Sequence[StepCost]) -> str:
-    """A Markdown table of the results."""
+    """Format the results as a Markdown table."""
     lines = [
         "| robot | nv | state | aba [µs] | shield.torque [µs] | ratio |",
         "|---|---:|---|---:|---:|---:|",
