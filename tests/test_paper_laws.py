@@ -312,3 +312,106 @@ def test_case_b_shaped_metric_is_indefinite_at_the_upright_state():
     # |g~| = |g bar| + delta(0) kb²/r² (the paper prints kb⁴/r⁴)
     assert np.isclose(np.linalg.det(gf), np.linalg.det(g0) + delta0 * 0.1**2)
     assert not np.isclose(np.linalg.det(gf), np.linalg.det(g0) + delta0 * 0.1**4)
+
+
+# ---------------------------------------------------------------------------- local stability
+KD = 0.3
+X_PI = np.array([0.0, np.pi, 0.0, 0.0])  # ours: (s, phi, sd, phid)
+PERM = [1, 0, 3, 2]  # ours -> the paper's (phi, s, phid, sd)
+
+
+def numeric_jacobian(shield, x0, w=None, u_nom=None, h=1e-6):
+    """Jacobian of our closed loop (v, a) by central differences, in the paper's state order."""
+
+    def field(xx):
+        q, v = xx[:2], xx[2:]
+        return np.concatenate(
+            [v, shield.acceleration(q, v, u_nom=None if u_nom is None else u_nom(q, v), w=None if w is None else w(q, v))]
+        )
+
+    a = np.zeros((4, 4))
+    for i in range(4):
+        e = np.zeros(4)
+        e[i] = h
+        a[:, i] = (field(x0 + e) - field(x0 - e)) / (2 * h)
+    return a[np.ix_(PERM, PERM)]
+
+
+def sympy_jacobian(lagrangian, x0_paper, udis=None):
+    """Independent linearisation: qdd = EL(complete L) + M_o^{-1} e_s u_dis, at x0 (paper order)."""
+    qdd = sp.Matrix(el_accel(lagrangian, Q, QD))
+    if udis is not None:
+        m_o = sp.Matrix(2, 2, lambda i, j: sp.diff(LO, QD[i], QD[j]))
+        qdd = qdd + m_o.LUsolve(sp.Matrix([0, 1])) * udis
+    field = sp.Matrix([phd, sd, qdd[0], qdd[1]])
+    jac = field.jacobian(sp.Matrix([ph, s_, phd, sd]))
+    return np.array(jac.subs(dict(zip([ph, s_, phd, sd], x0_paper, strict=True))).evalf(), dtype=float)
+
+
+def paper_matrix(gt, a31, a41, a33=0.0, a34=0.0, a43=0.0, a44=0.0):
+    """The paper's A with the identity block kept (its 1/|g~| prefactor applies to the a_ij only)."""
+    return np.array([[0, 0, 1, 0], [0, 0, 0, 1], [a31 / gt, 0, a33 / gt, a34 / gt], [a41 / gt, 0, a43 / gt, a44 / gt]])
+
+
+def test_case_a_local_stability():
+    shield = P.case_a()
+    gt = float(np.linalg.det(shield.metric(X_PI[:2])))
+    assert np.isclose(gt, AL * (GA + 1) - BE**2)
+    det_go = AL * GA - BE**2
+    lag = LO + sp.Rational(1, 2) * sd**2 / (1 - s_**2)
+    x0p = [np.pi, 0.0, 0.0, 0.0]
+    # conservative: the paper agrees
+    ours = numeric_jacobian(shield, X_PI)
+    assert np.allclose(ours, sympy_jacobian(lag, x0p), atol=1e-7)
+    printed = paper_matrix(gt, (1 + GA) * D, BE * D)
+    assert np.allclose(ours, printed, atol=1e-7)
+    ev = np.linalg.eigvals(ours)
+    assert np.allclose(np.sort(np.abs(ev.imag))[2:], np.sqrt(-(1 + GA) * D / gt)) and np.allclose(ev.real, 0, atol=1e-7)
+    # damped, u_dis = -kd sd added to the plant input (the paper's Prop. pr:diss reading)
+    ours_w = numeric_jacobian(shield, X_PI, w=lambda q, v: np.array([-KD * v[0]]))
+    assert np.allclose(ours_w, sympy_jacobian(lag, x0p, -KD * sd), atol=1e-7)
+    assert np.allclose(ours_w, paper_matrix(gt, (1 + GA) * D, BE * D, a34=-KD * BE * gt / det_go,
+                                            a44=-KD * AL * gt / det_go), atol=1e-7)
+    # damped, u_dis = -kd sd as a force on the complete system: the paper's a34, but a44 = -kd alpha
+    ours_f = numeric_jacobian(shield, X_PI, u_nom=lambda q, v: np.array([-KD * v[0]]))
+    assert np.allclose(ours_f, paper_matrix(gt, (1 + GA) * D, BE * D, a34=-KD * BE, a44=-KD * AL), atol=1e-7)
+    as_printed = paper_matrix(gt, (1 + GA) * D, BE * D, a34=-KD * BE, a44=+KD * AL)
+    assert np.max(np.linalg.eigvals(as_printed).real) > 0.0  # the printed a44 contradicts the stability claim
+    for a in (ours_w, ours_f):  # the claim itself holds: one zero root, the rest in the open left half-plane
+        ev = np.sort_complex(np.linalg.eigvals(a))
+        assert np.sum(np.abs(ev) < 1e-7) == 1 and np.all(ev.real[np.abs(ev) > 1e-7] < 0.0)
+
+
+def test_case_b_local_stability():
+    kappa, r = 1.2, 1.0
+    for kb in (0.0, 0.1):
+        shield = P.case_b(kappa, kb, r)
+        lag = case_b_lagrangian(kappa, kb, r)[0]
+        gt = float(np.linalg.det(shield.metric(np.zeros(2))))
+        det_gbar = AL * GA - (1 + kappa) * BE**2
+        assert np.isclose(gt, det_gbar + (AL - kappa * BE**2 / GA) * kb**2 / r**2)
+        assert gt < 0.0  # indefinite shaped metric: this is what makes the upright state a centre
+        ours = numeric_jacobian(shield, np.zeros(4))
+        assert np.allclose(ours, sympy_jacobian(lag, [0.0] * 4), atol=1e-7)
+        c2 = kb**2 / (GA * r**2)  # the paper prints kb⁴/(gamma r⁴)
+        corrected = paper_matrix(gt, -GA * D * (1 + c2), BE * D * (1 + kappa * (1 + c2)))
+        assert np.allclose(ours, corrected, atol=1e-7)
+        c4 = kb**4 / (GA * r**4)
+        printed = paper_matrix(det_gbar + (AL - kappa * BE**2 / GA) * kb**4 / r**4,
+                               -GA * D * (1 + c4), BE * D * (1 + kappa * (1 + c4)))
+        assert np.allclose(ours, printed, atol=1e-7) == (kb == 0.0)
+        ev = np.linalg.eigvals(ours)
+        assert np.allclose(ev.real, 0.0, atol=1e-6)  # conservative: zero (double) and a centre, as claimed
+        # damped with the paper's u_dis = -kd (sd + kappa beta/gamma cos(phi) phid), either sign of kd
+        for kd in (KD, -KD):
+            udis = lambda q, v, kd=kd: np.array([-kd * (v[0] + kappa * BE / GA * np.cos(q[1]) * v[1])])  # noqa: E731
+            ours_w = numeric_jacobian(shield, np.zeros(4), w=udis)
+            sym = sympy_jacobian(lag, [0.0] * 4, -kd * (sd + kappa * BE / GA * sp.cos(ph) * phd))
+            assert np.allclose(ours_w, sym, atol=1e-7)
+            det_go = AL * GA - BE**2
+            f = gt / det_go
+            corrected = paper_matrix(gt, -GA * D * (1 + c2), BE * D * (1 + kappa * (1 + c2)),
+                                     a33=kd * kappa * BE**2 / GA * f, a34=kd * BE * f,
+                                     a43=-kd * kappa * AL * BE / GA * f, a44=-kd * AL * f)
+            assert np.allclose(ours_w, corrected, atol=1e-7)
+            assert np.max(np.linalg.eigvals(ours_w).real) > 1e-3  # the claim holds: unstable for any kd
