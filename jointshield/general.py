@@ -381,7 +381,7 @@ class GeneralShield:
         if float(np.max(np.abs(resid))) > self.tol * scale:
             self._explain_mismatch(qq, vv, mass, h, grav, b, gbar, resid)
         energy = 0.5 * float(vv @ gf @ vv) + self.plant.potential(qq)
-        return ShieldState(a=a, u=u, metric=gf, jacobian=jac, energy=energy)
+        return ShieldState(a=a, u=np.asarray(u, dtype=float), metric=gf, jacobian=jac, energy=energy)
 
     def _explain_mismatch(
         self, q: Array, v: Array, mass: Array, h: Array, grav: Array, b: Array, gbar: Array, resid: Array
@@ -400,15 +400,18 @@ class GeneralShield:
             f"unmatched generalised force {np.round(resid, 9).tolist()}; pass it as w instead of u_nom"
         )
 
-    def acceleration(self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None,
-                     w: ArrayLike | None = None, t: float = 0.0) -> Array:
+    def acceleration(
+        self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None, w: ArrayLike | None = None, t: float = 0.0
+    ) -> Array:
         r"""Return the closed-loop :math:`\ddot q`, ``(nv,)`` (see :meth:`evaluate`)."""
         return self.evaluate(q, v, u_nom, w, t).a
 
-    def control(self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None,
-                w: ArrayLike | None = None, t: float = 0.0) -> Array:
+    def control(
+        self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None, w: ArrayLike | None = None, t: float = 0.0
+    ) -> Array:
         r"""Return the plant input :math:`u`, ``(m,)`` (see :meth:`evaluate`); :math:`u_*` when
-        ``u_nom`` and ``w`` are zero."""
+        ``u_nom`` and ``w`` are zero.
+        """
         return self.evaluate(q, v, u_nom, w, t).u
 
     def metric(self, q: ArrayLike, t: float = 0.0) -> Array:

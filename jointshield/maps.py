@@ -393,7 +393,11 @@ class MovingHalfPlane(ProperMap):
     ) -> None:
         super().__init__(nv, name)
         self.index, self.offset, self.amplitude, self.omega, self.k = (
-            int(index), float(offset), float(amplitude), float(omega), float(k),
+            int(index),
+            float(offset),
+            float(amplitude),
+            float(omega),
+            float(k),
         )
 
     def floor(self, t: float) -> tuple[float, float, float]:
@@ -436,9 +440,7 @@ class BoxBarrier:
         nv = len(lower)
         if len(upper) != nv:
             raise ConfigurationError(f"lower and upper must have the same length; got {nv} and {len(upper)}")
-        return MapSet(
-            [StripBarrier(nv, i, lower[i], upper[i], barrier, k, name=f"box[{i}]") for i in range(nv)]
-        )
+        return MapSet([StripBarrier(nv, i, lower[i], upper[i], barrier, k, name=f"box[{i}]") for i in range(nv)])
 
 
 class MapSet:

@@ -16,6 +16,7 @@ point mass. ``variant="complete"`` gives instead the positive complete metric
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -96,10 +97,14 @@ def cartpole_constants(robot: Robot | None = None) -> CartPoleConstants:
 
 def landing() -> GeneralShield:
     r"""Landing: :math:`\ddot x = 0,\ \ddot y = u - g`, :math:`f = \ln y` (``q = (x, y)``)."""
-    return GeneralShield(point_mass(vertical=True), [LogHalfPlane(2, 1, name="ln y")], actuation=np.array([[0.0], [1.0]]))
+    return GeneralShield(
+        point_mass(vertical=True), [LogHalfPlane(2, 1, name="ln y")], actuation=np.array([[0.0], [1.0]])
+    )
 
 
-def _conformal(lam: callable, dlam: callable) -> tuple[callable, callable]:  # type: ignore[valid-type]
+def _conformal(
+    lam: Callable[[Array], float], dlam: Callable[[Array], Array]
+) -> tuple[Callable[[Array], Array], Callable[[Array], Array]]:
     def metric(q: Array) -> Array:
         return lam(q) * np.eye(2)
 
@@ -130,7 +135,8 @@ def _planar(lam: callable, dlam: callable) -> GeneralShield:  # type: ignore[val
 def poincare_half_plane(kappa: float = 1e4, variant: Variant = "paper") -> GeneralShield:
     r"""Half-plane bouncing. ``"paper"``: :math:`\bar G = (2/(\kappa y^2) - 1) I`, the Hessian of
     :math:`L_P = (\dot x^2 + \dot y^2)/(\kappa y^2) - \tfrac12(\dot x^2 + \dot y^2)`;
-    ``"complete"``: :math:`\bar G = (1 + 2/(\kappa y^2)) I`."""
+    ``"complete"``: :math:`\bar G = (1 + 2/(\kappa y^2)) I`.
+    """
     _check_kappa(kappa)
     c = _offset(variant)
     return _planar(
@@ -168,7 +174,8 @@ def disk_obstacle(radius: float = 1.0) -> GeneralShield:
 
 def disk_bouncing(kappa: float = 1e3, variant: Variant = "paper") -> GeneralShield:
     r"""Bouncing inside the unit disk: ``"paper"``: :math:`\bar G = (1 - 1/(\kappa w^2)) I`,
-    :math:`w = x^2 + y^2 - 1`; ``"complete"``: :math:`\bar G = (1 + 1/(\kappa w^2)) I`."""
+    :math:`w = x^2 + y^2 - 1`; ``"complete"``: :math:`\bar G = (1 + 1/(\kappa w^2)) I`.
+    """
     _check_kappa(kappa)
     sg = -_offset(variant)
 
@@ -197,7 +204,8 @@ def case_b(
 ) -> GeneralShield:
     r"""Pendulum on a cart, case b): controlled-Lagrangian metric :math:`\bar g` and
     :math:`\bar f = k_b\arcsin(z/r)`, :math:`z = s + \kappa\frac\beta\gamma\sin\phi`. ``kb = 0``:
-    no barrier. ``analytic=False`` differentiates :math:`\bar g` numerically."""
+    no barrier. ``analytic=False`` differentiates :math:`\bar g` numerically.
+    """
     c = cartpole_constants()
     al, be, ga = c.alpha, c.beta, c.gamma
 
