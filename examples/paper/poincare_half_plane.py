@@ -25,7 +25,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     assert np.all(runs["paper"].q[:, 1] > y_sing), "the paper's metric changed sign on the path"
     assert np.ptp(runs["paper"].energy) < 1e-6, "the paper's closed loop is not conservative"
     # the same metric with no tangential speed reaches its singular line y* in finite time
-    vertical = rollout(paper.poincare_half_plane(KAPPA), [0.0, 1.0], [0.0, -0.5], args.duration,
+    vertical = rollout(paper.poincare_half_plane(KAPPA), [0.0, 1.0], [0.0, -0.5], 3.0,
                        stop=lambda q, v: q[1] - 1.0001 * y_sing)
     fig, ax = plt.subplots(1, 3, figsize=(13, 4))
     for variant, run in runs.items():
@@ -41,7 +41,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ax[1].set_ylabel("y [m]")
     ax[1].legend()
     ax[2].semilogy(vertical.t, np.abs(vertical.v[:, 1]))
-    assert vertical.stopped is not None and vertical.t[-1] < args.duration, "expected a finite-time singularity"
+    assert vertical.stopped is not None and vertical.t[-1] < 3.0, "expected a finite-time singularity"
     ax[2].set_title(f"paper's L_P, x'(0)=0: |y'| blows up at y* (t = {vertical.t[-1]:.3g} s)")
     ax[2].set_xlabel("t [s]")
     ax[2].set_ylabel("|y'| [m/s]")
