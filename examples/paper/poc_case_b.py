@@ -24,7 +24,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         det0 = float(np.linalg.det(shield.metric(np.array(q0))))
         # the shaped metric is indefinite (det < 0); stop where G + df⊗df turns singular
         run = rollout(
-            shield, q0, v0, args.duration, stop=lambda q, v, s=shield: np.linalg.det(s.metric(q)) - 0.005 * det0
+            shield, q0, v0, args.duration, stop=lambda q, v, s=shield, d0=det0: np.linalg.det(s.metric(q)) - 0.005 * d0
         )
         z = run.q[:, 0] + k * np.sin(run.q[:, 1])
         label = f"kb = {kb}"

@@ -23,8 +23,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         shield = paper.case_b(KAPPA, kb, R)
         det0 = float(np.linalg.det(shield.metric(np.array(q0))))
 
-        def stop(q: np.ndarray, v: np.ndarray, s=shield) -> float:
-            return float(np.linalg.det(s.metric(q)) - 0.005 * det0)
+        def stop(q: np.ndarray, v: np.ndarray, s=shield, d0=det0) -> float:
+            return float(np.linalg.det(s.metric(q)) - 0.005 * d0)
 
         laws = {
             "Prop. pr:diss_sg": lambda t, q, v, s=shield: s.energy_shaping(q, v, E_STAR, KD),
