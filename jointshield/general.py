@@ -270,7 +270,7 @@ class GeneralShield:
         return out
 
     def target_coriolis(self, q: Array, v: Array) -> Array:
-        r"""Return :math:`\bar c = \bar C(q, \dot q)\dot q`, shape ``(nv,)``:
+        r"""Return :math:`\bar c = \bar C(q, \dot q)\dot q`, shape ``(nv,)``.
 
         .. math::
 
@@ -400,15 +400,19 @@ class GeneralShield:
             f"unmatched generalised force {np.round(resid, 9).tolist()}; pass it as w instead of u_nom"
         )
 
-    def acceleration(self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None,
-                     w: ArrayLike | None = None, t: float = 0.0) -> Array:
+    def acceleration(
+        self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None, w: ArrayLike | None = None, t: float = 0.0
+    ) -> Array:
         r"""Return the closed-loop :math:`\ddot q`, ``(nv,)`` (see :meth:`evaluate`)."""
         return self.evaluate(q, v, u_nom, w, t).a
 
-    def control(self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None,
-                w: ArrayLike | None = None, t: float = 0.0) -> Array:
-        r"""Return the plant input :math:`u`, ``(m,)`` (see :meth:`evaluate`); :math:`u_*` when
-        ``u_nom`` and ``w`` are zero."""
+    def control(
+        self, q: ArrayLike, v: ArrayLike, u_nom: ArrayLike | None = None, w: ArrayLike | None = None, t: float = 0.0
+    ) -> Array:
+        r"""Return the plant input :math:`u`, ``(m,)`` (see :meth:`evaluate`).
+
+        It is the paper's :math:`u_*` when ``u_nom`` and ``w`` are zero.
+        """
         return self.evaluate(q, v, u_nom, w, t).u
 
     def metric(self, q: ArrayLike, t: float = 0.0) -> Array:
@@ -439,7 +443,9 @@ class GeneralShield:
         return -kd * self.passive_output(q, v, t)
 
     def energy_shaping(self, q: ArrayLike, v: ArrayLike, target: float, kd: float = 1.0, t: float = 0.0) -> Array:
-        r"""Proposition pr:diss_sg with :math:`H = (E - E^*)^2/2`:
+        r"""Return the storage-function input of Proposition pr:diss_sg, ``(m,)``.
+
+        With :math:`H = (E - E^*)^2/2`:
         :math:`w = -k_d (E - E^*)\,(\bar G_f)_{ij} Y_a^i \dot q^j`, ``(m,)``.
 
         Applied as ``w``, it gives :math:`\dot H = -k_d (E - E^*)^2 |y|^2 \le 0`.

@@ -236,7 +236,9 @@ class LogHalfPlane(CoordinateBarrier):
 
 
 class StripBarrier(CoordinateBarrier):
-    r"""A barrier family on a strip :math:`l < q_i < u`: :math:`f = k\,\varphi(s)`,
+    r"""A barrier family on a strip :math:`l < q_i < u`.
+
+    :math:`f = k\,\varphi(s)`,
     :math:`s = (2 q_i - u - l)/(u - l)`.
 
     ``barrier`` is any :class:`jointshield.barriers.Barrier` (``Atanh()`` by default; the
@@ -316,8 +318,10 @@ class ZMap(ProperMap):
 
 
 class LogOutsideDisk(ProperMap):
-    r"""The obstacle map :math:`f(q) = k \ln\!\big(|q_{ij} - c|^2/\rho^2 - 1\big)` outside the disk
-    of radius :math:`\rho` centred at :math:`c` in the plane of coordinates ``(i, j)``.
+    r"""The disk-obstacle map :math:`f = k \ln(|q_{ij} - c|^2/\rho^2 - 1)`.
+
+    Its region is the outside of the disk of radius :math:`\rho` centred at :math:`c` in the plane
+    of coordinates ``(i, j)``.
 
     With ``inside_disk=True`` the region is the open disk and
     :math:`f = k\ln(1 - |q_{ij} - c|^2/\rho^2)`.
@@ -368,7 +372,9 @@ class LogOutsideDisk(ProperMap):
 
 
 class MovingHalfPlane(ProperMap):
-    r"""A time-varying landing map :math:`f(q, t) = k\ln(q_i - c(t))` with a moving floor
+    r"""A time-varying landing map :math:`f(q, t) = k\ln(q_i - c(t))`.
+
+    The floor moves as
     :math:`c(t) = c_0 + A\sin(\omega t)` (the paper's remark on time-dependent maps).
 
     Parameters
@@ -393,7 +399,11 @@ class MovingHalfPlane(ProperMap):
     ) -> None:
         super().__init__(nv, name)
         self.index, self.offset, self.amplitude, self.omega, self.k = (
-            int(index), float(offset), float(amplitude), float(omega), float(k),
+            int(index),
+            float(offset),
+            float(amplitude),
+            float(omega),
+            float(k),
         )
 
     def floor(self, t: float) -> tuple[float, float, float]:
@@ -436,9 +446,7 @@ class BoxBarrier:
         nv = len(lower)
         if len(upper) != nv:
             raise ConfigurationError(f"lower and upper must have the same length; got {nv} and {len(upper)}")
-        return MapSet(
-            [StripBarrier(nv, i, lower[i], upper[i], barrier, k, name=f"box[{i}]") for i in range(nv)]
-        )
+        return MapSet([StripBarrier(nv, i, lower[i], upper[i], barrier, k, name=f"box[{i}]") for i in range(nv)])
 
 
 class MapSet:

@@ -16,6 +16,7 @@ point mass. ``variant="complete"`` gives instead the positive complete metric
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -65,8 +66,11 @@ def cartpole() -> Robot:
 
 @dataclass(frozen=True)
 class CartPoleConstants:
-    r"""The paper's constants of :math:`L_o = \tfrac12(\alpha\dot\phi^2 + 2\beta\cos\phi\,\dot\phi\dot s
-    + \gamma\dot s^2) + D\cos\phi`.
+    r"""The constants of the paper's pendulum-on-a-cart Lagrangian.
+
+    .. math::
+
+        L_o = \tfrac12(\alpha\dot\phi^2 + 2\beta\cos\phi\,\dot\phi\dot s + \gamma\dot s^2) + D\cos\phi
 
     Attributes
     ----------
@@ -87,7 +91,7 @@ class CartPoleConstants:
 
 
 def cartpole_constants(robot: Robot | None = None) -> CartPoleConstants:
-    """Read :math:`\\alpha, \\beta, \\gamma, D` off the Pinocchio model (``crba`` and the potential)."""
+    r"""Read :math:`\alpha, \beta, \gamma, D` off the Pinocchio model (``crba`` and the potential)."""
     plant = PinocchioPlant(robot or cartpole())
     m0 = plant.mass(np.zeros(2))
     d = -(plant.potential(np.zeros(2)) - plant.potential(np.array([0.0, np.pi / 2])))
@@ -96,10 +100,14 @@ def cartpole_constants(robot: Robot | None = None) -> CartPoleConstants:
 
 def landing() -> GeneralShield:
     r"""Landing: :math:`\ddot x = 0,\ \ddot y = u - g`, :math:`f = \ln y` (``q = (x, y)``)."""
-    return GeneralShield(point_mass(vertical=True), [LogHalfPlane(2, 1, name="ln y")], actuation=np.array([[0.0], [1.0]]))
+    return GeneralShield(
+        point_mass(vertical=True), [LogHalfPlane(2, 1, name="ln y")], actuation=np.array([[0.0], [1.0]])
+    )
 
 
-def _conformal(lam: callable, dlam: callable) -> tuple[callable, callable]:  # type: ignore[valid-type]
+def _conformal(
+    lam: Callable[[Array], float], dlam: Callable[[Array], Array]
+) -> tuple[Callable[[Array], Array], Callable[[Array], Array]]:
     def metric(q: Array) -> Array:
         return lam(q) * np.eye(2)
 
@@ -116,21 +124,24 @@ def _check_kappa(kappa: float) -> None:
 
 
 def _offset(variant: Variant) -> float:
-    """The Euclidean part of the metric: ``-1`` for the paper's Lagrangians, ``+1`` for the complete variant."""
+    """Return the Euclidean part of the metric: ``-1`` for the paper's Lagrangians, ``+1`` for the complete variant."""
     if variant not in ("paper", "complete"):
         raise ConfigurationError(f"variant must be 'paper' or 'complete'; got {variant!r}")
     return -1.0 if variant == "paper" else 1.0
 
 
-def _planar(lam: callable, dlam: callable) -> GeneralShield:  # type: ignore[valid-type]
+def _planar(lam: Callable[[Array], float], dlam: Callable[[Array], Array]) -> GeneralShield:
     metric, derivative = _conformal(lam, dlam)
     return GeneralShield(point_mass(), metric=metric, metric_derivative=derivative)
 
 
 def poincare_half_plane(kappa: float = 1e4, variant: Variant = "paper") -> GeneralShield:
-    r"""Half-plane bouncing. ``"paper"``: :math:`\bar G = (2/(\kappa y^2) - 1) I`, the Hessian of
+    r"""Return the half-plane bouncing system.
+
+    ``"paper"``: :math:`\bar G = (2/(\kappa y^2) - 1) I`, the Hessian of
     :math:`L_P = (\dot x^2 + \dot y^2)/(\kappa y^2) - \tfrac12(\dot x^2 + \dot y^2)`;
-    ``"complete"``: :math:`\bar G = (1 + 2/(\kappa y^2)) I`."""
+    ``"complete"``: :math:`\bar G = (1 + 2/(\kappa y^2)) I`.
+    """
     _check_kappa(kappa)
     c = _offset(variant)
     return _planar(
@@ -140,7 +151,7 @@ def poincare_half_plane(kappa: float = 1e4, variant: Variant = "paper") -> Gener
 
 
 def strip(kappa: float = 1e4, variant: Variant = "paper") -> GeneralShield:
-    r"""The strip :math:`0 < y < 1`: :math:`\bar G = (\tfrac{2}{\kappa}(y^{-2} + (y-1)^{-2}) - 1) I`."""
+    r"""Return the strip :math:`0 < y < 1`: :math:`\bar G = (\tfrac{2}{\kappa}(y^{-2} + (y-1)^{-2}) - 1) I`."""
     _check_kappa(kappa)
     c = _offset(variant)
     return _planar(
@@ -150,7 +161,7 @@ def strip(kappa: float = 1e4, variant: Variant = "paper") -> GeneralShield:
 
 
 def square(kappa: float = 1e4, variant: Variant = "paper") -> GeneralShield:
-    r"""The square :math:`0 < x, y < 1`: :math:`\bar G = (\tfrac2\kappa\sum(\ldots) - 1) I` from :math:`L_{P''}`."""
+    r"""Return the square :math:`0 < x, y < 1`: :math:`\bar G = (\tfrac2\kappa\sum(\ldots) - 1) I` (:math:`L_{P''}`)."""
     _check_kappa(kappa)
     c = _offset(variant)
     return _planar(
@@ -167,8 +178,11 @@ def disk_obstacle(radius: float = 1.0) -> GeneralShield:
 
 
 def disk_bouncing(kappa: float = 1e3, variant: Variant = "paper") -> GeneralShield:
-    r"""Bouncing inside the unit disk: ``"paper"``: :math:`\bar G = (1 - 1/(\kappa w^2)) I`,
-    :math:`w = x^2 + y^2 - 1`; ``"complete"``: :math:`\bar G = (1 + 1/(\kappa w^2)) I`."""
+    r"""Return the bouncing-inside-the-unit-disk system.
+
+    ``"paper"``: :math:`\bar G = (1 - 1/(\kappa w^2)) I`,
+    :math:`w = x^2 + y^2 - 1`; ``"complete"``: :math:`\bar G = (1 + 1/(\kappa w^2)) I`.
+    """
     _check_kappa(kappa)
     sg = -_offset(variant)
 
@@ -195,9 +209,12 @@ def case_a(barrier: Barrier | None = None, half_width: float = 1.0) -> GeneralSh
 def case_b(
     kappa: float = 1.2, kb: float = 0.1, r: float = 1.0, barrier: Barrier | None = None, analytic: bool = True
 ) -> GeneralShield:
-    r"""Pendulum on a cart, case b): controlled-Lagrangian metric :math:`\bar g` and
+    r"""Return the pendulum on a cart, case b).
+
+    Controlled-Lagrangian metric :math:`\bar g` and
     :math:`\bar f = k_b\arcsin(z/r)`, :math:`z = s + \kappa\frac\beta\gamma\sin\phi`. ``kb = 0``:
-    no barrier. ``analytic=False`` differentiates :math:`\bar g` numerically."""
+    no barrier. ``analytic=False`` differentiates :math:`\bar g` numerically.
+    """
     c = cartpole_constants()
     al, be, ga = c.alpha, c.beta, c.gamma
 

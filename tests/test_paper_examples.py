@@ -12,8 +12,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted(p for p in (ROOT / "examples" / "paper").glob("*.py") if not p.name.startswith("_"))
 EXPECTED = {
-    "landing", "poincare_half_plane", "strip", "square", "disk_obstacle", "disk_bouncing",
-    "poc_case_a", "poc_case_b", "poc_energy_level",
+    "landing",
+    "poincare_half_plane",
+    "strip",
+    "square",
+    "disk_obstacle",
+    "disk_bouncing",
+    "poc_case_a",
+    "poc_case_b",
+    "poc_energy_level",
 }
 
 
@@ -27,7 +34,11 @@ def test_script_runs(script, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run(
         [sys.executable, str(script), "--duration", "1.5", "--output", str(out)],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600,
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert out.is_file() and out.stat().st_size > 1000

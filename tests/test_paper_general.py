@@ -18,7 +18,11 @@ rng = np.random.default_rng(7)
 
 
 def _z(q):
-    return float(q[0] + 0.3 * np.sin(q[1])), np.array([1.0, 0.3 * np.cos(q[1])]), np.array([[0, 0], [0, -0.3 * np.sin(q[1])]])
+    return (
+        float(q[0] + 0.3 * np.sin(q[1])),
+        np.array([1.0, 0.3 * np.cos(q[1])]),
+        np.array([[0, 0], [0, -0.3 * np.sin(q[1])]]),
+    )
 
 
 MAPS = [
@@ -59,7 +63,8 @@ def test_wrong_analytic_derivative_is_caught():
 
 def test_unactuated_barrier_raises_actuation_error_naming_the_map():
     shield = GeneralShield(
-        paper.point_mass(vertical=True), [LogHalfPlane(2, 1, name="floor"), LogHalfPlane(2, 0, -5.0, name="wall")],
+        paper.point_mass(vertical=True),
+        [LogHalfPlane(2, 1, name="floor"), LogHalfPlane(2, 0, -5.0, name="wall")],
         actuation=np.array([[0.0], [1.0]]),
     )
     with pytest.raises(ActuationError, match="'wall'"):
@@ -122,8 +127,15 @@ def test_arm_complete_energy_is_conserved_and_damping_dissipates():
             q, v = x[:3], x[3:]
             return np.concatenate([v, shield.acceleration(q, v, w=shield.damping(q, v, kd))])
 
-        sol = solve_ivp(rhs, (0, 3.0), np.concatenate([q0, v0]), method="DOP853", rtol=1e-10, atol=1e-12,
-                        t_eval=np.linspace(0, 3.0, 301))
+        sol = solve_ivp(
+            rhs,
+            (0, 3.0),
+            np.concatenate([q0, v0]),
+            method="DOP853",
+            rtol=1e-10,
+            atol=1e-12,
+            t_eval=np.linspace(0, 3.0, 301),
+        )
         e = np.array([shield.energy(x[:3], x[3:]) for x in sol.y.T])
         assert sol.status == 0
         if kd == 0.0:

@@ -111,8 +111,10 @@ def test_poincare_half_plane_law_agrees(kappa):
 
 @pytest.mark.parametrize("kappa", [1e4, 50.0])
 def test_strip_law_agrees(kappa):
-    lag = (xd**2 + yd**2) / (kappa * y**2) + (xd**2 + yd**2) / (kappa * (y - 1) ** 2) - sp.Rational(1, 2) * (
-        xd**2 + yd**2
+    lag = (
+        (xd**2 + yd**2) / (kappa * y**2)
+        + (xd**2 + yd**2) / (kappa * (y - 1) ** 2)
+        - sp.Rational(1, 2) * (xd**2 + yd**2)
     )
     qdd = sp.lambdify((x, y, xd, yd), el_accel(lag, [x, y], [xd, yd]))
     shield = P.strip(kappa)
@@ -123,7 +125,9 @@ def test_strip_law_agrees(kappa):
         yy, (a, b) = q[1], v
         u1 = -4 * a * b * (1 / (k * yy**3) + 1 / (k * (yy - 1) ** 3)) / (-2 / (k * yy**2) - 2 / (k * (yy - 1) ** 2) + 1)
         u2 = (
-            2 * (2 * k * yy**3 - 3 * k * yy**2 + 3 * k * yy - k) * (a**2 - b**2)
+            2
+            * (2 * k * yy**3 - 3 * k * yy**2 + 3 * k * yy - k)
+            * (a**2 - b**2)
             / ((yy - 1) * yy * (k**2 * yy**4 - 2 * k**2 * yy**3 + (k * (k - 2) - 2 * k) * yy**2 + 4 * k * yy - 2 * k))
         )
         el = np.array(qdd(*q, *v), float)
@@ -132,9 +136,8 @@ def test_strip_law_agrees(kappa):
 
 def test_square_matches_its_lagrangian():
     kappa = 1e4
-    lag = (
-        (1 / kappa * (1 / y**2 + 1 / (y - 1) ** 2 + 1 / x**2 + 1 / (x - 1) ** 2) - sp.Rational(1, 2))
-        * (xd**2 + yd**2)
+    lag = (1 / kappa * (1 / y**2 + 1 / (y - 1) ** 2 + 1 / x**2 + 1 / (x - 1) ** 2) - sp.Rational(1, 2)) * (
+        xd**2 + yd**2
     )
     qdd = sp.lambdify((x, y, xd, yd), el_accel(lag, [x, y], [xd, yd]))
     shield = P.square(kappa)
@@ -158,11 +161,15 @@ def test_disk_bouncing_equations_agree():
         assert close(a, np.array(qdd(*q, *v), float))
         ww = q @ q - 1.0
         (X, Y), (XD, YD), (XDD, YDD) = q, v, a
-        e1 = -4 * Y * XD * YD / (kappa * ww**3) - 2 * X * (XD**2 - YD**2) / (kappa * ww**3) + XDD * (
-            1 / (kappa * ww**2) - 1
+        e1 = (
+            -4 * Y * XD * YD / (kappa * ww**3)
+            - 2 * X * (XD**2 - YD**2) / (kappa * ww**3)
+            + XDD * (1 / (kappa * ww**2) - 1)
         )
-        e2 = -4 * X * XD * YD / (kappa * ww**3) + 2 * Y * (XD**2 - YD**2) / (kappa * ww**3) + YDD * (
-            1 / (kappa * ww**2) - 1
+        e2 = (
+            -4 * X * XD * YD / (kappa * ww**3)
+            + 2 * Y * (XD**2 - YD**2) / (kappa * ww**3)
+            + YDD * (1 / (kappa * ww**2) - 1)
         )
         scale = max(1.0, float(np.max(np.abs(a))), 4 * float(v @ v) / (kappa * abs(ww) ** 3))
         assert abs(e1) < RTOL * scale and abs(e2) < RTOL * scale
@@ -241,16 +248,20 @@ def test_case_a_law_agrees():
         assert abs(unmatched) < 1e-9 * max(1.0, abs(el))
         ours = shield.control([s, phi], [ds, dphi])[0]
         rho = AL / (det_go(phi) * (1 - s**2))
-        printed = -rho / (1 + rho) * (
-            BE / AL * np.sin(phi) * (AL * dphi**2 + D * np.cos(phi)) + det_go(phi) / AL * s / (1 - s**2) * ds**2
+        printed = (
+            -rho
+            / (1 + rho)
+            * (BE / AL * np.sin(phi) * (AL * dphi**2 + D * np.cos(phi)) + det_go(phi) / AL * s / (1 - s**2) * ds**2)
         )
         assert close(ours, el) and close(printed, el)
 
 
 def case_b_lagrangian(kappa, kb, r):
-    lbar = LO + sp.Rational(1, 2) * kappa * (kappa + 1) * BE**2 / GA * sp.cos(ph) ** 2 * phd**2 + kappa * BE * sp.cos(
-        ph
-    ) * phd * sd
+    lbar = (
+        LO
+        + sp.Rational(1, 2) * kappa * (kappa + 1) * BE**2 / GA * sp.cos(ph) ** 2 * phd**2
+        + kappa * BE * sp.cos(ph) * phd * sd
+    )
     z = s_ + kappa * BE / GA * sp.sin(ph)
     zs = sp.Symbol("z", real=True)
     dphi = sp.diff(kb * sp.asin(zs / r), zs).subs(zs, z) if kb else 0
@@ -284,17 +295,25 @@ def test_case_b_law_agrees(analytic):
         delta = AL - kappa * BE**2 / GA * cs**2
         det_gbar = AL * GA - (1 + kappa) * BE**2 * cs**2
         rho = delta / det_gbar * dz**2
-        printed = -rho / (1 + rho) * (
-            BE / delta * sn * ((kappa + 1) * delta * dphi**2 + D * cs)
-            - kappa * BE / GA * sn * dphi**2 * dz**2
-            + dz * ddz * (ds + kappa * BE / GA * cs * dphi) ** 2
+        printed = (
+            -rho
+            / (1 + rho)
+            * (
+                BE / delta * sn * ((kappa + 1) * delta * dphi**2 + D * cs)
+                - kappa * BE / GA * sn * dphi**2 * dz**2
+                + dz * ddz * (ds + kappa * BE / GA * cs * dphi) ** 2
+            )
         )
         det_go = AL * GA - BE**2 * cs**2
         zdot = ds + kappa * BE / GA * cs * dphi
-        corrected = -(det_go / det_gbar) / (1 + rho) * (
-            rho * BE / delta * sn * ((kappa + 1) * delta * dphi**2 + D * cs)
-            - kappa * BE / GA * sn * dphi**2 * dz**2
-            + dz * ddz * zdot**2
+        corrected = (
+            -(det_go / det_gbar)
+            / (1 + rho)
+            * (
+                rho * BE / delta * sn * ((kappa + 1) * delta * dphi**2 + D * cs)
+                - kappa * BE / GA * sn * dphi**2 * dz**2
+                + dz * ddz * zdot**2
+            )
         )
         assert close(corrected, ubar, rtol=1e-5)
         wrong += not close(printed, ubar, rtol=1e-3)
@@ -326,7 +345,12 @@ def numeric_jacobian(shield, x0, w=None, u_nom=None, h=1e-6):
     def field(xx):
         q, v = xx[:2], xx[2:]
         return np.concatenate(
-            [v, shield.acceleration(q, v, u_nom=None if u_nom is None else u_nom(q, v), w=None if w is None else w(q, v))]
+            [
+                v,
+                shield.acceleration(
+                    q, v, u_nom=None if u_nom is None else u_nom(q, v), w=None if w is None else w(q, v)
+                ),
+            ]
         )
 
     a = np.zeros((4, 4))
@@ -370,8 +394,11 @@ def test_case_a_local_stability():
     # damped, u_dis = -kd sd added to the plant input (the paper's Prop. pr:diss reading)
     ours_w = numeric_jacobian(shield, X_PI, w=lambda q, v: np.array([-KD * v[0]]))
     assert np.allclose(ours_w, sympy_jacobian(lag, x0p, -KD * sd), atol=1e-7)
-    assert np.allclose(ours_w, paper_matrix(gt, (1 + GA) * D, BE * D, a34=-KD * BE * gt / det_go,
-                                            a44=-KD * AL * gt / det_go), atol=1e-7)
+    assert np.allclose(
+        ours_w,
+        paper_matrix(gt, (1 + GA) * D, BE * D, a34=-KD * BE * gt / det_go, a44=-KD * AL * gt / det_go),
+        atol=1e-7,
+    )
     # damped, u_dis = -kd sd as a force on the complete system: the paper's a34, but a44 = -kd alpha
     ours_f = numeric_jacobian(shield, X_PI, u_nom=lambda q, v: np.array([-KD * v[0]]))
     assert np.allclose(ours_f, paper_matrix(gt, (1 + GA) * D, BE * D, a34=-KD * BE, a44=-KD * AL), atol=1e-7)
@@ -397,8 +424,9 @@ def test_case_b_local_stability():
         corrected = paper_matrix(gt, -GA * D * (1 + c2), BE * D * (1 + kappa * (1 + c2)))
         assert np.allclose(ours, corrected, atol=1e-7)
         c4 = kb**4 / (GA * r**4)
-        printed = paper_matrix(det_gbar + (AL - kappa * BE**2 / GA) * kb**4 / r**4,
-                               -GA * D * (1 + c4), BE * D * (1 + kappa * (1 + c4)))
+        printed = paper_matrix(
+            det_gbar + (AL - kappa * BE**2 / GA) * kb**4 / r**4, -GA * D * (1 + c4), BE * D * (1 + kappa * (1 + c4))
+        )
         assert np.allclose(ours, printed, atol=1e-7) == (kb == 0.0)
         ev = np.linalg.eigvals(ours)
         assert np.allclose(ev.real, 0.0, atol=1e-6)  # conservative: zero (double) and a centre, as claimed
@@ -410,8 +438,14 @@ def test_case_b_local_stability():
             assert np.allclose(ours_w, sym, atol=1e-7)
             det_go = AL * GA - BE**2
             f = gt / det_go
-            corrected = paper_matrix(gt, -GA * D * (1 + c2), BE * D * (1 + kappa * (1 + c2)),
-                                     a33=kd * kappa * BE**2 / GA * f, a34=kd * BE * f,
-                                     a43=-kd * kappa * AL * BE / GA * f, a44=-kd * AL * f)
+            corrected = paper_matrix(
+                gt,
+                -GA * D * (1 + c2),
+                BE * D * (1 + kappa * (1 + c2)),
+                a33=kd * kappa * BE**2 / GA * f,
+                a34=kd * BE * f,
+                a43=-kd * kappa * AL * BE / GA * f,
+                a44=-kd * AL * f,
+            )
             assert np.allclose(ours_w, corrected, atol=1e-7)
             assert np.max(np.linalg.eigvals(ours_w).real) > 1e-3  # the claim holds: unstable for any kd

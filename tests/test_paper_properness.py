@@ -29,8 +29,9 @@ def coast(barrier, duration, push=0.0, eps=1e-10):
         return 1.0 - eps - x[1]
 
     edge.terminal = True
-    sol = solve_ivp(rhs, (0, duration), [0.0, 0.0, 0.0, V0], method="DOP853", rtol=1e-11,
-                    atol=1e-13, events=edge, dense_output=True)
+    sol = solve_ivp(
+        rhs, (0, duration), [0.0, 0.0, 0.0, V0], method="DOP853", rtol=1e-11, atol=1e-13, events=edge, dense_output=True
+    )
     reached = sol.t_events[0][0] if sol.t_events[0].size else None
     ts = np.linspace(0, sol.t[-1], 400)
     ys = sol.sol(ts)
@@ -62,7 +63,9 @@ def test_proper_maps_never_reach_the_limit(barrier):
     assert np.max(np.abs(u)) < 2.0
 
 
-@pytest.mark.parametrize("barrier,proper", [(Arcsin(), False), (Atanh(), True), (Log(), True)], ids=["arcsin", "atanh", "log"])
+@pytest.mark.parametrize(
+    "barrier,proper", [(Arcsin(), False), (Atanh(), True), (Log(), True)], ids=["arcsin", "atanh", "log"]
+)
 def test_a_constant_push_into_the_limit(barrier, proper):
     """A nominal force of 1 N into the limit: the complete energy grows only by its work (≤ 1 J here)."""
     reached, state, _ = coast(barrier, 5.0, push=1.0, eps=1e-12)

@@ -70,8 +70,14 @@ def rollout(
         event.terminal = True  # type: ignore[attr-defined]
         events.append(event)
     sol = solve_ivp(
-        rhs, (0.0, duration), np.concatenate([q0, v0]).astype(float), method="DOP853",
-        t_eval=np.linspace(0.0, duration, samples), rtol=rtol, atol=atol, events=events or None,
+        rhs,
+        (0.0, duration),
+        np.concatenate([q0, v0]).astype(float),
+        method="DOP853",
+        t_eval=np.linspace(0.0, duration, samples),
+        rtol=rtol,
+        atol=atol,
+        events=events or None,
     )
     ts = np.asarray(sol.t, dtype=float)
     ys = np.asarray(sol.y, dtype=float).reshape(2 * nv, -1).T

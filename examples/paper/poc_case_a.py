@@ -1,4 +1,4 @@
-"""Pendulum on a cart, case a): hanging pendulum, cart kept in |s| < 1 by f = arcsin(s), with and without u_dis = -kd s'."""
+"""Pendulum on a cart, case a): hanging pendulum, cart kept in |s| < 1 by f = arcsin(s), with and without damping."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     # the caption's [phi, s, phi', s'] = [0.25, 0, 0, 0.03], phi read as the offset from the hanging state pi;
     # Pinocchio's q is (s, phi)
     q0, v0 = [0.0, np.pi + 0.25], [0.03, 0.0]
+
     def edge(q: np.ndarray, v: np.ndarray) -> float:
         return 1.0 - 1e-9 - abs(q[0])
 
@@ -42,7 +43,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         ax[2].plot(run.t, run.energy, label=label)
         print(f"{label}: max |s| = {np.abs(run.q[:, 0]).max():.4f} m, final E = {run.energy[-1]:.6f} J")
     cons, damped, _ = runs.values()
-    assert np.nanmax(cons.energy) - np.nanmin(cons.energy) < 1e-6, "the conservative closed loop does not conserve the complete energy"
+    assert np.nanmax(cons.energy) - np.nanmin(cons.energy) < 1e-6, (
+        "the conservative closed loop does not conserve the complete energy"
+    )
     assert np.all(np.diff(damped.energy) < 1e-9), "u_dis = -kd s' does not dissipate the complete energy"
     if args.duration >= 20.0:
         assert abs(damped.q[-1, 1] - np.pi) < 0.5 * 0.25, "the damped pendulum does not settle towards phi = pi"

@@ -1,4 +1,4 @@
-"""Pendulum on a cart, case b): upright pendulum by controlled Lagrangians (kappa = 1.2), unconstrained (kb = 0) and constrained (kb = 0.1, r = 1)."""
+"""Pendulum on a cart, case b): controlled Lagrangians (kappa = 1.2), unconstrained (kb = 0) and constrained."""
 
 from __future__ import annotations
 
@@ -23,7 +23,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         shield = paper.case_b(KAPPA, kb, R)
         det0 = float(np.linalg.det(shield.metric(np.array(q0))))
         # the shaped metric is indefinite (det < 0); stop where G + df⊗df turns singular
-        run = rollout(shield, q0, v0, args.duration, stop=lambda q, v, s=shield: np.linalg.det(s.metric(q)) - 0.005 * det0)
+        run = rollout(
+            shield, q0, v0, args.duration, stop=lambda q, v, s=shield, d0=det0: np.linalg.det(s.metric(q)) - 0.005 * d0
+        )
         z = run.q[:, 0] + k * np.sin(run.q[:, 1])
         label = f"kb = {kb}"
         if kb == 0.0:
@@ -32,8 +34,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         else:
             assert np.all(np.abs(z) < R), "|z| < r violated"
             label += f" ({run.stopped or 'ran to the end'})"
-        print(f"kb = {kb}: max |s| = {np.abs(run.q[:, 0]).max():.4f} m (bound r + kappa beta/gamma = {R + k:.4f}), "
-              f"max |z| = {np.abs(z).max():.4f}, {run.stopped or 'ran to the end'}")
+        print(
+            f"kb = {kb}: max |s| = {np.abs(run.q[:, 0]).max():.4f} m (bound r + kappa beta/gamma = {R + k:.4f}), "
+            f"max |z| = {np.abs(z).max():.4f}, {run.stopped or 'ran to the end'}"
+        )
         ax[0].plot(run.t, run.q[:, 1], label=label)
         ax[1].plot(run.t, run.q[:, 0], label=label)
         ax[2].plot(run.t, [np.linalg.det(shield.metric(q)) for q in run.q], label=label)

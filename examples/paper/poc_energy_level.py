@@ -23,7 +23,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         shield = paper.case_b(KAPPA, kb, R)
         det0 = float(np.linalg.det(shield.metric(np.array(q0))))
 
-        def stop(q: np.ndarray, v: np.ndarray, s=shield) -> float:
+        def stop(q: np.ndarray, v: np.ndarray, s=shield, det0=det0) -> float:
             return float(np.linalg.det(s.metric(q)) - 0.005 * det0)
 
         laws = {
@@ -37,8 +37,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             h = 0.5 * (run.energy - E_STAR) ** 2
             if name.startswith("Prop"):
                 assert np.all(np.diff(h) < 1e-12), "H increased under the Proposition's law"
-            print(f"kb = {kb}, {name}: E {run.energy[0]:.5f} -> {run.energy[-1]:.5f} J, "
-                  f"max |s| = {np.abs(run.q[:, 0]).max():.3f} m; {run.stopped or 'ran to the end'}")
+            print(
+                f"kb = {kb}, {name}: E {run.energy[0]:.5f} -> {run.energy[-1]:.5f} J, "
+                f"max |s| = {np.abs(run.q[:, 0]).max():.3f} m; {run.stopped or 'ran to the end'}"
+            )
             label = f"kb = {kb}, {name}" + (" (stopped)" if run.stopped else "")
             ax[0].plot(run.t, run.energy, label=label)
             ax[1].semilogy(run.t, np.maximum(h, 1e-16), label=label)

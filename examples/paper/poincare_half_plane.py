@@ -25,8 +25,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     assert np.all(runs["paper"].q[:, 1] > y_sing), "the paper's metric changed sign on the path"
     assert np.ptp(runs["paper"].energy) < 1e-6, "the paper's closed loop is not conservative"
     # the same metric with no tangential speed reaches its singular line y* in finite time
-    vertical = rollout(paper.poincare_half_plane(KAPPA), [0.0, 1.0], [0.0, -0.5], 3.0,
-                       stop=lambda q, v: q[1] - 1.0001 * y_sing)
+    vertical = rollout(
+        paper.poincare_half_plane(KAPPA), [0.0, 1.0], [0.0, -0.5], 3.0, stop=lambda q, v: q[1] - 1.0001 * y_sing
+    )
     fig, ax = plt.subplots(1, 3, figsize=(13, 4))
     for variant, run in runs.items():
         ax[0].plot(run.q[:, 0], run.q[:, 1], label=variant)
