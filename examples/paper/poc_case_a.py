@@ -1,4 +1,4 @@
-"""Pendulum on a cart, case a): hanging pendulum, cart kept in |s| < 1 by f = arcsin(s), with and without u_dis = -kd s'."""
+"""Pendulum on a cart, case a): hanging pendulum, cart kept in |s| < 1 by f = arcsin(s), with and without damping."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Pendulum on a cart, case b): upright pendulum by controlled Lagrangians (kappa = 1.2), unconstrained (kb = 0) and constrained (kb = 0.1, r = 1)."""
+"""Pendulum on a cart, case b): controlled Lagrangians (kappa = 1.2), unconstrained (kb = 0) and constrained."""
 
 from __future__ import annotations
 
