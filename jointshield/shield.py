@@ -29,6 +29,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import lsq_linear
 
 from .barriers import Banded, Barrier, band_profile, band_slopes
 from .errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
@@ -40,11 +41,12 @@ Controller = Callable[[float, Array, Array], ArrayLike]
 __all__ = ["Controller", "Shield", "ShieldedController", "ShieldParameters"]
 
 #: Depth into a band (σ) past which the barrier is frozen and the recovery force acts.
-SIGMA_MAX = 1.0 - 1e-6
+SIGMA_MAX = 1.0 - 1e-3
 CORIOLIS_SHARE = 0.0
 COUPLING_SHARE = 1.0
-GOVERNOR_STEPS = 2.0
+GOVERNOR_DECAY = 0.5
 DAMPING_RATE = 3.0
+ALLOCATION_WEIGHT = 30.0
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ class ShieldParameters:
     damping: Array
 
 
+_Caps = tuple[Array, Array, Array, Array]
 _Context = tuple[Array, Array, Array, "Array | None", "Array | None", bool]
 _Solver = Callable[[Array, Array, Array, _Context], tuple[Array, Array]]
 
@@ -94,6 +97,17 @@ def _largest_fraction(base: Array, full: Array, limit: Array) -> float:
         bound = (np.sign(d[i]) * limit[i] - base[i]) / d[i]
         lam = min(lam, max(0.0, float(bound)))
     return lam
+
+
+def _governed_target(v: Array, vn: Array, caps: _Caps) -> Array:
+    """Next-step velocity the governor allows: the predicted ``vn`` inside the envelope
+    ``[lo, hi]``; a speed already outside it loses ``1 − GOVERNOR_DECAY`` of its excess per
+    control period, whatever pushes it, instead of being stopped in one step. The hard caps
+    are never exceeded (at most half the remaining distance to a limit per period)."""
+    lo, hi, lo_hard, hi_hard = caps
+    hi_n = np.minimum(hi + GOVERNOR_DECAY * np.maximum(v - hi, 0.0), hi_hard)
+    lo_n = np.maximum(lo + GOVERNOR_DECAY * np.minimum(v - lo, 0.0), lo_hard)
+    return np.minimum(np.maximum(vn, lo_n), hi_n)
 
 
 def _smoothstep(x: Array) -> Array:
@@ -372,14 +386,15 @@ class Shield:
             tau_in[self._iv] -= self._damp * _smoothstep(sig) * (self._m_ref + f1 * f1) * vl
         return tau_in
 
-    def _caps(self, ql: Array, sig: Array, f1: Array | None) -> tuple[Array, Array]:
-        """Speed envelope (lo, hi) per limited DoF [rad/s]: the velocity limit measured in the
-        complete metric, ``v_max sqrt(m/(m + f'²))`` toward the near limit, a negative
-        (recovering) cap past the frozen depth.
+    def _caps(self, ql: Array, sig: Array, f1: Array | None) -> _Caps:
+        """Speed envelope per limited DoF [rad/s], ``(lo, hi, lo_hard, hi_hard)``: the velocity
+        limit measured in the complete metric, ``v_max sqrt(m/(m + f'²))`` toward the near
+        limit, a negative (recovering) cap past the frozen depth, and hard caps of half the
+        remaining distance to the limit per control period.
         """
         vmax = self._vcap
         if f1 is None:
-            return -vmax, vmax
+            return -vmax, vmax, -np.inf * vmax, np.inf * vmax
         toward = vmax * np.sqrt(self._m_ref / (self._m_ref + f1 * f1))
         out = sig >= SIGMA_MAX
         if out.any():
@@ -394,19 +409,22 @@ class Shield:
             excess = (sig - SIGMA_MAX) * self._band
             rec = np.minimum(self._v_recover, excess * self._v_recover / (0.1 * self._band))
             toward = np.where(out, -rec, toward)
+        hard = np.where(out, toward, 0.5 * np.maximum(1.0 - sig, 0.0) * self._band / self.control_dt)
         upper_side = ql > self._center
         hi = np.where(upper_side, toward, vmax)
         lo = np.where(upper_side, -vmax, -toward)
-        return lo, hi
+        hi_hard = np.where(upper_side, hard, np.inf)
+        lo_hard = np.where(upper_side, -np.inf, -hard)
+        return lo, hi, lo_hard, hi_hard
 
-    def _govern(self, q: Array, v: Array, a: Array, lo: Array, hi: Array, sig: Array) -> tuple[Array, Array] | None:
+    def _govern(self, q: Array, v: Array, a: Array, caps: _Caps) -> tuple[Array, Array] | None:
         """Predictive speed governor: the force on the governed DoFs that puts
-        ``v + a·dt`` back inside the envelope ``[lo, hi]`` at the next control step.
+        ``v + a·dt`` back inside the envelope ``caps`` at the next control step.
         Returns ``(force on limited DoFs, acceleration change (nv,))`` or ``None``.
         """
         iv = self._iv
         vn = v[iv] + a[iv] * self.control_dt
-        target = np.minimum(np.maximum(vn, lo), hi)
+        target = _governed_target(v[iv], vn, caps)
         gov = target != vn
         if not gov.any():
             return None
@@ -415,7 +433,7 @@ class Shield:
         minv = pin.computeMinverse(model, data, q)
         minv = np.triu(minv) + np.triu(minv, 1).T
         cols = iv[g]
-        da = (target[g] - vn[g]) / (GOVERNOR_STEPS * self.control_dt)
+        da = (target[g] - vn[g]) / self.control_dt
         force_g = np.linalg.solve(minv[np.ix_(cols, cols)], da)
         force = np.zeros(iv.size)
         force[g] = force_g
@@ -440,7 +458,7 @@ class Shield:
         sig = (np.abs(ql - self._center) - self._inner) / self._band
         if self._banded and sig.max() <= 0.0:
             vl = va[iv]
-            if not (self.govern_velocity and (np.abs(vl) > self._vcap).any()):
+            if not (self.govern_velocity and (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()):
                 if not self.clip:
                     return ta.copy()
                 return np.minimum(np.maximum(ta, self._neg_effort), self._effort)
@@ -475,7 +493,7 @@ class Shield:
         f1 = f2 = None
         if active:
             f1, f2 = self._terms(ql)[1:]
-        near = active or (np.abs(vl) > self._vcap).any()
+        near = active or (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
         governed = bool((self.govern_velocity and near) or (active and (sig >= SIGMA_MAX).any()))
         ctx = (ql, vl, sig, f1, f2, governed)
         tau_in = self._input(tau, vl, sig, ql, f1)
@@ -487,7 +505,24 @@ class Shield:
             lam = _largest_fraction(tau_g, tau_out, self._effort)
             if lam < 1.0:
                 tau_out, a = solve(q, v, tau_in_g + lam * (tau_in - tau_in_g), ctx)
+            if (np.abs(tau_out) > self._effort).any():
+                tau_out, a = self._allocate(q, v, tau_out, a, sig, vl)
         return self._saturate(tau_out), a
+
+    def _allocate(self, q: Array, v: Array, tau: Array, a: Array, sig: Array, vl: Array) -> tuple[Array, Array]:
+        """Torques within the effort limits whose acceleration on the robot is closest to that
+        of ``tau``, weighting a joint near its velocity limit ``ALLOCATION_WEIGHT`` times more
+        and a joint inside a band up to ``ALLOCATION_WEIGHT²`` times more, growing with its depth (bounded least squares; only when ``tau`` exceeds an
+        effort limit). Returns ``(tau, a)`` with ``a`` corrected by the same change."""
+        minv = pin.computeMinverse(self._model, self._data, q)
+        minv = np.triu(minv) + np.triu(minv, 1).T
+        w = np.ones(self.robot.nv)
+        depth = np.clip(sig, 0.0, 1.0)
+        w[self._iv] += ALLOCATION_WEIGHT * (np.abs(vl) > 0.9 * self._vcap) + ALLOCATION_WEIGHT**2 * depth * depth
+        A = w[:, None] * minv
+        res = lsq_linear(A, A @ tau, bounds=(self._neg_effort, self._effort), method="bvls")
+        tau_new = np.minimum(np.maximum(np.asarray(res.x, dtype=float), self._neg_effort), self._effort)
+        return tau_new, a + minv @ (tau_new - tau)
 
     def _solve_fast(self, q: Array, v: Array, tau_in: Array, ctx: _Context) -> tuple[Array, Array]:
         ql, vl, sig, f1, f2, governed = ctx
@@ -496,7 +531,7 @@ class Shield:
         if f1 is None or f2 is None:
             a = np.array(pin.aba(model, self._data, q, v, tau_in))
             if governed:
-                gov = self._govern(q, v, a, *self._caps(ql, sig, None), sig)
+                gov = self._govern(q, v, a, self._caps(ql, sig, None))
                 if gov is not None:
                     tau_in[iv] += gov[0]
                     a += gov[1]
@@ -510,7 +545,7 @@ class Shield:
         try:
             a = np.array(pin.aba(model, self._data, q, v, rhs))
             if governed:
-                gov = self._govern(q, v, a, *self._caps(ql, sig, f1), sig)
+                gov = self._govern(q, v, a, self._caps(ql, sig, f1))
                 if gov is not None:
                     tau_in[iv] += gov[0]
                     a += gov[1]
@@ -532,14 +567,14 @@ class Shield:
         h = pin.nonLinearEffects(self._model, self._data, q, v)
         a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
         if governed:
-            lo, hi = self._caps(ql, sig, f1)
+            caps = self._caps(ql, sig, f1)
             vn = vl + a[iv] * self.control_dt
-            target = np.clip(vn, lo, hi)
+            target = _governed_target(vl, vn, caps)
             g = np.flatnonzero(target != vn)
             if g.size:
                 minv = np.linalg.inv(Mt)
                 cols = iv[g]
-                da = (target[g] - vn[g]) / (GOVERNOR_STEPS * self.control_dt)
+                da = (target[g] - vn[g]) / self.control_dt
                 tau_in[cols] += np.linalg.solve(minv[np.ix_(cols, cols)], da)
                 a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
         return tau_in - J.T @ (J @ a + jdv), a
