@@ -103,7 +103,8 @@ def _governed_target(v: Array, vn: Array, caps: _Caps) -> Array:
     """Next-step velocity the governor allows: the predicted ``vn`` inside the envelope
     ``[lo, hi]``; a speed already outside it loses ``1 − GOVERNOR_DECAY`` of its excess per
     control period, whatever pushes it, instead of being stopped in one step. The hard caps
-    are never exceeded (at most half the remaining distance to a limit per period)."""
+    are never exceeded (at most half the remaining distance to a limit per period).
+    """
     lo, hi, lo_hard, hi_hard = caps
     hi_n = np.minimum(hi + GOVERNOR_DECAY * np.maximum(v - hi, 0.0), hi_hard)
     lo_n = np.maximum(lo + GOVERNOR_DECAY * np.minimum(v - lo, 0.0), lo_hard)
@@ -513,7 +514,8 @@ class Shield:
         """Torques within the effort limits whose acceleration on the robot is closest to that
         of ``tau``, weighting a joint near its velocity limit ``ALLOCATION_WEIGHT`` times more
         and a joint inside a band up to ``ALLOCATION_WEIGHT²`` times more, growing with its depth (bounded least squares; only when ``tau`` exceeds an
-        effort limit). Returns ``(tau, a)`` with ``a`` corrected by the same change."""
+        effort limit). Returns ``(tau, a)`` with ``a`` corrected by the same change.
+        """
         minv = pin.computeMinverse(self._model, self._data, q)
         minv = np.triu(minv) + np.triu(minv, 1).T
         w = np.ones(self.robot.nv)

@@ -43,7 +43,7 @@ def velocity_limit_start(robot: js.Robot):
 
 def bang_bang(robot: js.Robot):
     q0 = robot.neutral()
-    return [(f"bangbang_{s:+d}", js.BangBang(robot, s), q0, np.zeros(robot.nv), 1.0) for s in (1, -1)]
+    return [(f"bangbang_{s:+d}", js.BangBang(robot, s), q0, np.zeros(robot.nv), 2.0) for s in (1, -1)]
 
 
 def zero_torque(robot: js.Robot):
@@ -57,15 +57,10 @@ def zero_torque(robot: js.Robot):
     return runs
 
 
-# Scenario coverage that holds today. Not listed because the shield does not yet hold them
-# (see the README's "Guarantees and limits"): PD past the limits on panda, bang-bang on
-# panda and ur10 longer than about 0.6 s.
-CASES = {
-    "planar3": [pd_past_limits, velocity_limit_start, bang_bang, zero_torque],
-    "ur5": [pd_past_limits, velocity_limit_start, bang_bang, zero_torque],
-    "ur10": [pd_past_limits, velocity_limit_start, zero_torque],
-    "panda": [velocity_limit_start, zero_torque],
-}
+ALL = [pd_past_limits, velocity_limit_start, bang_bang, zero_torque]
+CASES = {name: ALL for name in ("planar3", "panda", "ur5", "ur10", "xarm7", "ur3", "so101", "baxter")}
+# z1 under 2 s of full-effort bang-bang still crosses (see the README's "Guarantees and limits").
+CASES["z1"] = [pd_past_limits, velocity_limit_start, zero_torque]
 
 PARAMS = [(robot, scenario) for robot, scenarios in CASES.items() for scenario in scenarios]
 

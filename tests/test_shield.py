@@ -436,8 +436,8 @@ PAST_THE_LIMITS = [
     ("ur5", "pd", 200.0),
     ("ur5", "bangbang", 0.0),
     ("panda", "pd", 50.0),
-    pytest.param("panda", "pd", 200.0, marks=pytest.mark.xfail(strict=True, reason="panda_joint4 crosses its limit")),
-    pytest.param("panda", "bangbang", 0.0, marks=pytest.mark.xfail(strict=True, reason="several joints cross")),
+    ("panda", "pd", 200.0),
+    ("panda", "bangbang", 0.0),
 ]
 
 
@@ -451,7 +451,7 @@ def test_shield_holds_the_limits_against_a_controller_pushing_past_them(name: st
         nominal: js.Controller = js.JointPD(r, target, kp=kp, kd=2.0 * np.sqrt(kp))
     else:
         nominal = js.BangBang(r, 1.0)
-    bare = js.simulate(r, nominal, r.neutral(), duration=2.0)
+    bare = js.simulate(r, nominal, r.neutral(), duration=2.0, stop_on_violation=True)
     assert bare.violated
     traj = js.simulate(r, shield.wrap(nominal), r.neutral(), duration=2.0)
     lim = r.limited
