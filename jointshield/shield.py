@@ -11,8 +11,10 @@ closed loop is the robot with the complete metric :math:`\tilde M = M + J^\top J
 
 where :math:`\tau_{in}` is the nominal torque (saturated at the effort limits) plus the
 dissipative forces of Proposition (pr:diss): damping inside the barrier bands and, when a
-joint exceeds its velocity limit, a speed governor. Both are zero away from the limits and
-below the velocity limits, where :math:`\tau = \tau_{nom}` exactly.
+joint would exceed its speed envelope at the next control step, a speed governor. Both are zero
+away from the limits and below the velocity limits, where :math:`\tau = \tau_{nom}` exactly.
+When the result exceeds an effort limit, the nominal input is blended toward gravity
+compensation and what still does not fit is allocated by bounded least squares.
 
 Because :math:`J^\top J = \operatorname{diag}(f'^2)` is a configuration-dependent joint
 armature, the fast path is one :func:`pinocchio.aba` with ``model.armature`` raised by
@@ -22,6 +24,7 @@ a linear solve) that the fast path is tested against.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
@@ -42,8 +45,6 @@ __all__ = ["Controller", "Shield", "ShieldedController", "ShieldParameters"]
 
 #: Depth into a band (σ) past which the barrier is frozen and the recovery force acts.
 SIGMA_MAX = 1.0 - 1e-3
-CORIOLIS_SHARE = 0.0
-COUPLING_SHARE = 1.0
 GOVERNOR_DECAY = 0.5
 DAMPING_RATE = 3.0
 ALLOCATION_WEIGHT = 30.0
@@ -256,7 +257,6 @@ class Shield:
         self._tmp_arm = self._armature0.copy()
         self._neg_effort = -self._effort
         self._a_bound = a_bound
-        self._a_brake = a_brake
         self._v_recover = np.where(np.isfinite(vmax), 0.25 * vmax, np.sqrt(a_brake * b))
 
     # ------------------------------------------------------------------ setup helpers
@@ -279,49 +279,26 @@ class Shield:
     def _bounds(self, rng: np.random.Generator, samples: int) -> tuple[Array, Array, Array, Array]:
         """Over sampled configurations: the largest M_ii, the largest |g_i|, a bound on |q̈_i|
         under any torque within the effort limits (×1.5 for the velocity terms), and the
-        braking deceleration every shielded DoF can count on while all of them brake at
-        once, against gravity and the Coriolis torques at the velocity limits.
+        braking deceleration ``(τ_max − g_max)/M_ii,max`` (at least 5 % of ``τ_max/M_ii,max``).
         """
         n = self._iv.size
         iv = self._iv
         m_max, g_max, a_max = np.zeros(n), np.zeros(n), np.zeros(n)
         model, data = self._model, self._data
         eff = self._effort
-        vlim = np.where(np.isfinite(self._vmax) & (self._vmax > 0.0), self._vmax, 0.0)
-        absM, load = [], []
         for k in range(samples):
             q = self.robot.neutral() if k == 0 else self.robot.random_configuration(rng)
             pin.crba(model, data, q)
-            M = np.triu(data.M) + np.triu(data.M, 1).T
             g = np.array(pin.computeGeneralizedGravity(model, data, q))
             minv = pin.computeMinverse(model, data, q)
             minv = np.triu(minv) + np.triu(minv, 1).T
-            v = vlim * rng.choice((-1.0, 1.0), size=vlim.size)
-            cor = np.array(pin.nonLinearEffects(model, data, q, v)) - g
-            m_max = np.maximum(m_max, np.diag(M)[iv])
+            m_max = np.maximum(m_max, np.diag(data.M)[iv])
             g_max = np.maximum(g_max, np.abs(g[iv]))
             a_max = np.maximum(a_max, (np.abs(minv) @ (eff + np.abs(g)))[iv])
-            absM.append(np.abs(M[np.ix_(iv, iv)]))
-            load.append(np.abs(g[iv]) + CORIOLIS_SHARE * np.abs(cor[iv]))
         m_max = np.maximum(m_max, 1e-9)
-        # Braking deceleration when every shielded DoF brakes at once: start from each DoF's own
-        # (effort - gravity)/inertia and scale DoF j by the worst ratio budget/demand over the
-        # rows i it loads noticeably, demand_i = sum_j |M_ij| a_j + |g_i| (over the samples).
-        A = np.array(absM)
-        L = np.array(load)
         budget = eff[iv]
-        naive = np.maximum(budget - g_max, 0.05 * budget) / m_max
-        coupled = A * naive  # (samples, i, j)
-        demand = coupled.sum(axis=2) + L  # (samples, i)
-        ratio = np.min((budget - L) / np.maximum(demand - L, 1e-12), axis=0)  # (i,)
-        share = (coupled / np.maximum(demand, 1e-12)[:, :, None]).max(axis=0)  # (i, j)
-        fraction = np.ones(n)
-        for j in range(n):
-            rows = share[:, j] > COUPLING_SHARE
-            if rows.any():
-                fraction[j] = min(1.0, float(ratio[rows].min()))
-        a = naive * np.maximum(fraction, 0.05)
-        return m_max, g_max, 1.5 * a_max, a if COUPLING_SHARE < 1.0 else naive
+        a_brake = np.maximum(budget - g_max, 0.05 * budget) / m_max
+        return m_max, g_max, 1.5 * a_max, a_brake
 
     # ------------------------------------------------------------------ validation
     def _vec(self, x: ArrayLike, n: int, what: str) -> Array:
@@ -331,9 +308,10 @@ class Shield:
             raise InvalidInputError(f"{what} must be a numeric array of shape ({n},); got {type(x).__name__}") from exc
         if arr.shape != (n,):
             raise InvalidInputError(f"{what} must have shape ({n},); got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if not math.isfinite(float(arr.sum())):
             bad = np.flatnonzero(~np.isfinite(arr)).tolist()
-            raise InvalidInputError(f"{what} has non-finite entries at indices {bad}")
+            if bad:  # a finite vector can still overflow its sum
+                raise InvalidInputError(f"{what} has non-finite entries at indices {bad}")
         return arr
 
     def _check(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike | None = None) -> tuple[Array, Array, Array | None]:
@@ -459,10 +437,13 @@ class Shield:
         sig = (np.abs(ql - self._center) - self._inner) / self._band
         if self._banded and sig.max() <= 0.0:
             vl = va[iv]
+            tau_c = np.minimum(np.maximum(ta, self._neg_effort), self._effort) if self.clip else ta.copy()
             if not (self.govern_velocity and (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()):
-                if not self.clip:
-                    return ta.copy()
-                return np.minimum(np.maximum(ta, self._neg_effort), self._effort)
+                return tau_c
+            # cheap prediction: one forward-dynamics call; govern only if a speed limit is exceeded
+            a = pin.aba(self._model, self._data, qa, va, tau_c)
+            if (np.abs(vl + a[iv] * self.control_dt) <= self._vcap).all():
+                return tau_c
         return self._shielded(qa, va, ta, self._solve_fast)[0]
 
     def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
@@ -483,7 +464,7 @@ class Shield:
         Effort budget: when the torque would exceed an effort limit, the nominal input is
         blended toward gravity compensation, ``g + λ (τ_nom − g)``, with the largest
         ``λ ∈ [0, 1]`` that fits, so the barrier's braking gets the effort first; what still
-        exceeds is clipped.
+        exceeds is allocated by :meth:`_allocate` (bounded least squares).
         """
         assert tau is not None
         iv = self._iv
