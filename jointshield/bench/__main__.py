@@ -1,0 +1,5 @@
+"""``python -m jointshield.bench``: the joint-limit benchmark."""
+
+from .runner import main
+
+raise SystemExit(main())

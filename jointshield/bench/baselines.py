@@ -1,0 +1,306 @@
+r"""The methods the benchmark compares, all behind one interface: a nominal controller in,
+a filtered controller ``(t, q, v) -> tau`` out, with ``last_nominal`` for the simulator.
+
+- ``unshielded``: the nominal torque as is.
+- ``soft_limits``: the ros2_control / PR2 safety-controller formula. With soft limits
+  :math:`[s_l, s_u]`, gains :math:`k_p` [1/s] and :math:`k_v` [N·m·s/rad],
+
+  .. math::
+
+      v_{lo} = \operatorname{clip}(-k_p (q - s_l), -v_{max}, v_{max}),\quad
+      v_{hi} = \operatorname{clip}(-k_p (q - s_u), -v_{max}, v_{max}),
+
+      \tau \in [\operatorname{clip}(-k_v (v - v_{lo}), \pm\tau_{max}),\
+                \operatorname{clip}(-k_v (v - v_{hi}), \pm\tau_{max})].
+
+  Values from the URDF's ``<safety_controller>`` when present, else :data:`SOFT_DEFAULTS`.
+- ``cbf_qp``: an exponential control barrier function per joint limit (relative degree 2),
+  :math:`\ddot h + k_1 \dot h + k_0 h \ge 0` with :math:`h = u - q` and :math:`h = q - l`,
+  :math:`\ddot q = M^{-1}(\tau - h(q, v))`, in a QP with the effort bounds, solved by
+  ``qpsolvers`` with ``daqp`` (optional extra ``bench``). Slack variables with a large weight
+  keep it feasible when the effort cannot satisfy the barrier.
+- ``arcsin``: the paper's plain arcsin barrier (``Shield(barrier=Arcsin(), govern_velocity=False)``).
+- ``jointshield``: the default :class:`~jointshield.Shield`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import xml.etree.ElementTree as ET
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from time import perf_counter
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ..barriers import Arcsin
+from ..errors import ConfigurationError
+from ..robot import Robot
+from ..shield import Shield
+from .scenarios import NominalController, speed_limit
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "METHODS",
+    "CBFQPFilter",
+    "Method",
+    "SoftLimitFilter",
+    "SoftLimitParameters",
+    "TimedController",
+    "available_methods",
+    "has_qpsolvers",
+    "soft_limit_parameters",
+]
+
+#: Defaults of the soft-limit filter where the URDF has no ``<safety_controller>``:
+#: soft limits inset by ``inset`` of the range, ``k_position`` [1/s], and
+#: ``k_velocity = effort_limit / velocity_limit`` [N·m·s/rad] (full effort at one velocity limit of error).
+SOFT_DEFAULTS = {"inset": 0.02, "k_position": 10.0}
+
+
+def has_qpsolvers() -> bool:
+    """Whether ``qpsolvers`` and ``daqp`` are importable (the ``bench`` extra)."""
+    return importlib.util.find_spec("qpsolvers") is not None and importlib.util.find_spec("daqp") is not None
+
+
+class TimedController:
+    """A filtered controller: calls ``nominal``, then ``filter(q, v, tau_nom)``; stores
+    ``last_nominal`` and accumulates the time spent in the filter [s].
+    """
+
+    def __init__(self, nominal: NominalController, filt: object) -> None:
+        self.nominal = nominal
+        self.filter = filt
+        self.last_nominal: Array | None = None
+        self.calls = 0
+        self.seconds = 0.0
+
+    def __call__(self, t: float, q: Array, v: Array) -> Array:
+        tau = np.asarray(self.nominal(t, q, v), dtype=float)
+        self.last_nominal = tau
+        t0 = perf_counter()
+        out = self.filter(q, v, tau)  # type: ignore[operator]
+        self.seconds += perf_counter() - t0
+        self.calls += 1
+        return np.asarray(out, dtype=float)
+
+
+class Method(ABC):
+    """A way of turning a nominal torque into the torque sent to the robot."""
+
+    name: str = ""
+
+    @abstractmethod
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        """A callable ``(q, v, tau_nominal) -> tau`` for ``robot`` at ``control_dt`` [s]."""
+
+
+class Unshielded(Method):
+    """The nominal torque, unchanged."""
+
+    name = "unshielded"
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return lambda q, v, tau: tau
+
+
+@dataclass(frozen=True)
+class SoftLimitParameters:
+    """Per-DoF parameters of the soft-limit filter, all ``(nv,)``.
+
+    Attributes
+    ----------
+    soft_lower, soft_upper:
+        Soft limits [rad].
+    k_position:
+        Position gain [1/s].
+    k_velocity:
+        Velocity gain [N·m·s/rad].
+    from_urdf:
+        Mask of DoFs whose values come from a ``<safety_controller>`` tag.
+    """
+
+    soft_lower: Array
+    soft_upper: Array
+    k_position: Array
+    k_velocity: Array
+    from_urdf: NDArray[np.bool_]
+
+
+def soft_limit_parameters(robot: Robot) -> SoftLimitParameters:
+    """Read ``<safety_controller>`` tags from the robot's URDF; defaults elsewhere (:data:`SOFT_DEFAULTS`)."""
+    lim = robot.limited
+    span = np.where(lim, robot.upper - robot.lower, 0.0)
+    lo = np.where(lim, robot.lower + SOFT_DEFAULTS["inset"] * span, -np.inf)
+    up = np.where(lim, robot.upper - SOFT_DEFAULTS["inset"] * span, np.inf)
+    kp = np.full(robot.nv, SOFT_DEFAULTS["k_position"])
+    kv = np.asarray(robot.effort_limit, dtype=float) / speed_limit(robot)
+    found = np.zeros(robot.nv, dtype=bool)
+    if robot.urdf_path is not None:
+        for joint in ET.parse(robot.urdf_path).getroot().iter("joint"):
+            sc = joint.find("safety_controller")
+            name = joint.get("name")
+            if sc is None or name not in robot.dof_names:
+                continue
+            i = robot.dof_names.index(name)
+            if not lim[i]:
+                continue
+            lo[i] = float(sc.get("soft_lower_limit", lo[i]))
+            up[i] = float(sc.get("soft_upper_limit", up[i]))
+            kp[i] = float(sc.get("k_position", kp[i]))
+            kv[i] = float(sc.get("k_velocity", kv[i]))
+            found[i] = True
+    return SoftLimitParameters(lo, up, kp, kv, found)
+
+
+class SoftLimitFilter:
+    """The PR2 / ros2_control soft-limit effort clamp, ``(q, v, tau) -> tau`` (see the module docstring)."""
+
+    def __init__(self, robot: Robot, params: SoftLimitParameters | None = None) -> None:
+        self.robot = robot
+        self.params = params if params is not None else soft_limit_parameters(robot)
+        self._lim = np.flatnonzero(robot.limited)
+        self._iq = robot.q_index[self._lim]
+        self._vmax = speed_limit(robot)[self._lim]
+        self._eff = np.asarray(robot.effort_limit, dtype=float)[self._lim]
+
+    def __call__(self, q: Array, v: Array, tau: Array) -> Array:
+        p, i = self.params, self._lim
+        qi, vi = q[self._iq], v[i]
+        v_lo = np.clip(-p.k_position[i] * (qi - p.soft_lower[i]), -self._vmax, self._vmax)
+        v_hi = np.clip(-p.k_position[i] * (qi - p.soft_upper[i]), -self._vmax, self._vmax)
+        e_lo = np.clip(-p.k_velocity[i] * (vi - v_lo), -self._eff, self._eff)
+        e_hi = np.clip(-p.k_velocity[i] * (vi - v_hi), -self._eff, self._eff)
+        out = np.array(tau, dtype=float)
+        out[i] = np.minimum(np.maximum(out[i], e_lo), e_hi)
+        return out
+
+
+class SoftLimits(Method):
+    """ros2_control-style soft limits."""
+
+    name = "soft_limits"
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return SoftLimitFilter(robot)
+
+
+class CBFQPFilter:
+    r"""Exponential-CBF torque filter on every limited joint, ``(q, v, tau_nom) -> tau``.
+
+    Solves :math:`\min_\tau \sum_i ((\tau_i - \tau_{nom,i})/\tau_{max,i})^2 + \rho \|\delta\|^2`
+    subject to the barrier rows (relaxed by :math:`\delta \ge 0`) and :math:`|\tau| \le \tau_{max}`.
+
+    Parameters
+    ----------
+    robot:
+        The robot.
+    rate:
+        Pole :math:`p` of the barrier dynamics [1/s] per DoF, ``(nv,)`` or scalar:
+        :math:`k_1 = 2p`, :math:`k_0 = p^2`. Default :math:`a_{brake} / (2 v_{max})`, so that
+        the deceleration it asks for at the velocity limit is about the braking capability.
+    slack_weight:
+        :math:`\rho`.
+
+    Raises
+    ------
+    ConfigurationError
+        When ``qpsolvers`` or ``daqp`` is not installed (``pip install jointshield[bench]``).
+    """
+
+    def __init__(self, robot: Robot, rate: float | Array | None = None, slack_weight: float = 1e6) -> None:
+        if not has_qpsolvers():
+            raise ConfigurationError("the CBF-QP baseline needs qpsolvers and daqp: pip install 'jointshield[bench]'")
+        import qpsolvers
+
+        self._solve_qp = qpsolvers.solve_qp
+        self.robot = robot
+        self._model = robot.model
+        self._data = robot.model.createData()
+        lim = np.flatnonzero(robot.limited)
+        self._lim = lim
+        self._iq = robot.q_index[lim]
+        self._lo, self._up = robot.lower[lim], robot.upper[lim]
+        self._eff = np.asarray(robot.effort_limit, dtype=float)
+        if rate is None:
+            a_brake = Shield(robot).parameters.brake_acceleration[lim]
+            p = np.maximum(a_brake, 1e-3) / (2.0 * speed_limit(robot)[lim])
+        else:
+            p = np.broadcast_to(np.asarray(rate, dtype=float), (robot.nv,))[lim]
+        self._k1, self._k0 = 2.0 * p, p * p
+        n, m = robot.nv, 2 * lim.size
+        self._n, self._m = n, m
+        w = 1.0 / self._eff**2
+        self._P = np.diag(np.concatenate([w, np.full(m, slack_weight)]))
+        self._w = w
+        self._lb = np.concatenate([-self._eff, np.zeros(m)])
+        self._ub = np.concatenate([self._eff, np.full(m, np.inf)])
+        self.failures = 0
+
+    def __call__(self, q: Array, v: Array, tau: Array) -> Array:
+        minv = np.array(pin.computeMinverse(self._model, self._data, q))
+        minv = np.triu(minv) + np.triu(minv, 1).T
+        nle = np.array(pin.nonLinearEffects(self._model, self._data, q, v))
+        rows = minv[self._lim]  # (k, nv): a_i = rows @ (tau - nle)
+        qi, vi = q[self._iq], v[self._lim]
+        # upper: a_i <= k0 (u - q) - k1 v ; lower: -a_i <= k0 (q - l) + k1 v
+        b_up = self._k0 * (self._up - qi) - self._k1 * vi + rows @ nle
+        b_lo = self._k0 * (qi - self._lo) + self._k1 * vi - rows @ nle
+        k = self._lim.size
+        G = np.zeros((self._m, self._n + self._m))
+        G[:k, : self._n] = rows
+        G[k:, : self._n] = -rows
+        G[:, self._n :] = -np.eye(self._m)
+        h = np.concatenate([b_up, b_lo])
+        tn = np.clip(tau, -self._eff, self._eff)
+        c = np.concatenate([-self._w * tn, np.zeros(self._m)])
+        x = self._solve_qp(self._P, c, G, h, lb=self._lb, ub=self._ub, solver="daqp")
+        if x is None or not np.all(np.isfinite(x)):
+            self.failures += 1
+            return tn
+        return np.clip(np.asarray(x[: self._n], dtype=float), -self._eff, self._eff)
+
+
+class CBFQP(Method):
+    """Exponential-CBF quadratic-program torque filter."""
+
+    name = "cbf_qp"
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return CBFQPFilter(robot)
+
+
+class ArcsinBarrier(Method):
+    """The paper's plain arcsin barrier without the speed governor."""
+
+    name = "arcsin"
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return Shield(robot, barrier=Arcsin(), govern_velocity=False, control_dt=control_dt).torque
+
+
+class JointShield(Method):
+    """The default :class:`~jointshield.Shield`."""
+
+    name = "jointshield"
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return Shield(robot, control_dt=control_dt).torque
+
+
+#: Every method of the benchmark by name, in report order.
+METHODS: dict[str, Method] = {m.name: m for m in (JointShield(), Unshielded(), SoftLimits(), CBFQP(), ArcsinBarrier())}
+
+
+def available_methods() -> tuple[list[str], dict[str, str]]:
+    """Names of the methods that can run here, and a note per method that cannot."""
+    names, notes = [], {}
+    for name in METHODS:
+        if name == "cbf_qp" and not has_qpsolvers():
+            notes[name] = "skipped: qpsolvers/daqp not installed (pip install 'jointshield[bench]')"
+            continue
+        names.append(name)
+    return names, notes

@@ -1,0 +1,182 @@
+"""The Markdown report of a benchmark run: tables from ``results.csv``, package versions and CPU."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import platform
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .baselines import METHODS
+from .scenarios import SCENARIOS
+
+__all__ = ["cpu_name", "format_report", "versions", "write_report"]
+
+PACKAGES = ("pin", "example-robot-data", "numpy", "scipy", "qpsolvers", "daqp", "jointshield")
+
+
+def cpu_name() -> str:
+    """The CPU model (from ``/proc/cpuinfo`` on Linux) and the number of cores."""
+    name = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{name}, {os.cpu_count()} cores"
+
+
+def versions() -> dict[str, str]:
+    """Installed versions of the packages the benchmark depends on."""
+    out = {"python": platform.python_version()}
+    for p in PACKAGES:
+        try:
+            out[p] = importlib.metadata.version(p)
+        except importlib.metadata.PackageNotFoundError:
+            out[p] = "not installed"
+    return out
+
+
+def _f(x: str, digits: int = 3) -> str:
+    if x == "":
+        return "–"
+    try:
+        v = float(x)
+    except ValueError:
+        return x
+    return f"{v:.{digits}g}"
+
+
+def _viol(r: dict[str, str] | None) -> str:
+    if r is None:
+        return "·"
+    if r["status"] != "ok":
+        return r["status"]
+    v, n = int(r["violations"]), int(r["rollouts"])
+    return f"**{v}/{n}**" if v else f"0/{n}"
+
+
+def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: Any = None) -> str:
+    """Render the report (Markdown)."""
+    ok = [r for r in rows if r["scenario"] != "-"]
+    problems = [r for r in rows if r["scenario"] == "-"]
+    methods = [m for m in METHODS if any(r["method"] == m for r in ok)]
+    rates = sorted({r["rate_hz"] for r in ok}, key=lambda x: -float(x))
+    robots = list(dict.fromkeys(r["robot"] for r in ok))
+    cell = {(r["robot"], r["scenario"], r["method"], r["rate_hz"]): r for r in ok}
+    scen = [s for s in [*SCENARIOS, "viability"] if any(r["scenario"] == s for r in ok)]
+    kind = "quick suite (`--quick`)" if meta.get("quick") else "default suite"
+    L = [
+        "# jointshield benchmark",
+        "",
+        f"The {kind}: {len(robots)} robots × {len(scen)} scenarios × {len(methods)} methods at "
+        f"{', '.join(f'{float(x):g} Hz' for x in rates)}; every method runs on the same rollouts "
+        "(zero-order hold, plant clipped to its effort limits). "
+        f"Wall time of the last run: {meta.get('elapsed_s', float('nan')):.0f} s with {meta.get('jobs')} processes.",
+        "",
+        "Regenerate with `python -m jointshield.bench" + (" --quick" if meta.get("quick") else "") + " --out DIR`.",
+        "",
+        "Methods: " + ", ".join(f"`{m}`" for m in methods) + ".",
+        "",
+    ]
+    for m, note in meta.get("method_notes", {}).items():
+        L.append(f"- `{m}`: {note}")
+    L += ["", "## Scenarios", ""]
+    for s in scen:
+        desc = SCENARIOS[s].description if s in SCENARIOS else (
+            "viability coverage: joint states (distance to a limit, speed toward it) that full-effort braking stops; "
+            "the method must hold them with a gravity-compensating nominal controller"
+        )
+        L.append(f"- `{s}`: {desc}")
+    for rate in rates:
+        L += [
+            "",
+            f"## Violations at {float(rate):g} Hz (rollouts that crossed a limit / rollouts)",
+            "",
+            "| robot | scenario | " + " | ".join(methods) + " |",
+            "|---|---|" + "---:|" * len(methods),
+        ]
+        for rb in robots:
+            for s in scen:
+                if s == "viability":
+                    continue
+                if not any((rb, s, m, rate) in cell for m in methods):
+                    continue
+                L.append(f"| {rb} | {s} | " + " | ".join(_viol(cell.get((rb, s, m, rate))) for m in methods) + " |")
+    for rate in rates:
+        L += [
+            "",
+            f"## Per robot and method at {float(rate):g} Hz (all scenarios)",
+            "",
+            "Deepest violation [rad]; smallest margin / range; peak |τ|/effort; chatter = largest per-step "
+            "|Δτ|/effort in a band; transparency = largest |τ − clip(τ_nom)|/effort with every joint outside its band; "
+            "step cost of the filter [µs] and its ratio to one bare `pin.aba` (timed in the worker processes); "
+            "viability coverage = held / viable states.",
+            "",
+            "| robot | method | violations | deepest [rad] | min margin | peak effort | chatter | transparency "
+            "| step [µs] | / aba | coverage |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        for rb in robots:
+            for m in methods:
+                rs = [cell[(rb, s, m, rate)] for s in scen if (rb, s, m, rate) in cell]
+                rs = [r for r in rs if r["status"] == "ok"]
+                if not rs:
+                    continue
+                sc = [r for r in rs if r["scenario"] != "viability"]
+                via = [r for r in rs if r["scenario"] == "viability"]
+                viol = sum(int(r["violations"]) for r in sc)
+                n = sum(int(r["rollouts"]) for r in sc)
+
+                def mx(col: str, rs: list[dict[str, str]] = sc, fn: Any = max) -> str:
+                    vals = [float(r[col]) for r in rs if r[col] != ""]
+                    return _f(str(fn(vals))) if vals else "–"
+
+                steps = [float(r["step_us"]) for r in sc if r["step_us"]]
+                abas = [float(r["aba_us"]) for r in sc if r["aba_us"]]
+                step = sorted(steps)[len(steps) // 2] if steps else float("nan")
+                aba = sorted(abas)[len(abas) // 2] if abas else float("nan")
+                cov = "–"
+                if via and via[0]["coverage"]:
+                    cov = f"{float(via[0]['coverage']):.0%} ({via[0]['held_states']}/{via[0]['viable_states']})"
+                vtxt = f"**{viol}/{n}**" if viol else f"0/{n}"
+                L.append(
+                    f"| {rb} | {m} | {vtxt} | {mx('depth_rad')} | {mx('min_norm_margin', fn=min)} | {mx('peak_effort')} "
+                    f"| {mx('chatter')} | {mx('transparency')} | {step:.1f} | {step / aba:.1f} | {cov} |"
+                )
+    failing = [
+        r for r in ok if r["method"] == "jointshield" and r["status"] == "ok" and r["violations"] not in ("", "0")
+    ]
+    L += ["", "## Where the shield crossed a limit", ""]
+    if failing:
+        L += ["| robot | scenario | rate [Hz] | violations | deepest [rad] |", "|---|---|---:|---:|---:|"]
+        for r in failing:
+            L.append(
+                f"| {r['robot']} | {r['scenario']} | {r['rate_hz']} | {r['violations']}/{r['rollouts']} | {_f(r['depth_rad'])} |"
+            )
+    else:
+        L.append("Nowhere in this run.")
+    errors = [r for r in ok if r["status"] == "error"]
+    L += ["", "## Robots not benchmarked and failed tasks", ""]
+    if not problems and not errors:
+        L.append("None.")
+    for r in problems:
+        L.append(f"- {r['robot']}: {r['note']}")
+    for r in errors:
+        L.append(f"- {r['robot']}/{r['scenario']}/{r['method']}@{r['rate_hz']} Hz: {r['note']}")
+    L += ["", "## Environment", "", f"- CPU: {cpu_name()}"]
+    for k, v in versions().items():
+        L.append(f"- {k}: {v}")
+    L.append("")
+    return "\n".join(L)
+
+
+def write_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], path: Path, suite: Any = None) -> Path:
+    """Write :func:`format_report` to ``path``; returns the path."""
+    path.write_text(format_report(rows, meta, suite))
+    return path
