@@ -192,6 +192,7 @@ class CBFQPFilter:
     r"""Exponential-CBF torque filter on every limited joint, ``(q, v, tau_nom) -> tau``.
 
     Solves :math:`\min_\tau \sum_i ((\tau_i - \tau_{nom,i})/\tau_{max,i})^2 + \rho \|\delta\|^2`
+    (barrier rows normalised)
     subject to the barrier rows (relaxed by :math:`\delta \ge 0`) and :math:`|\tau| \le \tau_{max}`.
 
     Parameters
@@ -211,7 +212,7 @@ class CBFQPFilter:
         When ``qpsolvers`` or ``daqp`` is not installed (``pip install jointshield[bench]``).
     """
 
-    def __init__(self, robot: Robot, rate: float | Array | None = None, slack_weight: float = 1e6) -> None:
+    def __init__(self, robot: Robot, rate: float | Array | None = None, slack_weight: float = 1e4) -> None:
         if not has_qpsolvers():
             raise ConfigurationError("the CBF-QP baseline needs qpsolvers and daqp: pip install 'jointshield[bench]'")
         import qpsolvers
@@ -233,11 +234,10 @@ class CBFQPFilter:
         self._k1, self._k0 = 2.0 * p, p * p
         n, m = robot.nv, 2 * lim.size
         self._n, self._m = n, m
-        w = 1.0 / self._eff**2
-        self._P = np.diag(np.concatenate([w, np.full(m, slack_weight)]))
-        self._w = w
-        self._lb = np.concatenate([-self._eff, np.zeros(m)])
-        self._ub = np.concatenate([self._eff, np.full(m, np.inf)])
+        # variables x = (tau / effort, slack): unit box on x, unit weights, rows normalised
+        self._P = np.diag(np.concatenate([np.ones(n), np.full(m, slack_weight)]))
+        self._lb = np.concatenate([-np.ones(n), np.zeros(m)])
+        self._ub = np.concatenate([np.ones(n), np.full(m, 1e9)])
         self.failures = 0
 
     def __call__(self, q: Array, v: Array, tau: Array) -> Array:
@@ -251,17 +251,20 @@ class CBFQPFilter:
         b_lo = self._k0 * (qi - self._lo) + self._k1 * vi - rows @ nle
         k = self._lim.size
         G = np.zeros((self._m, self._n + self._m))
-        G[:k, : self._n] = rows
-        G[k:, : self._n] = -rows
-        G[:, self._n :] = -np.eye(self._m)
+        G[:k, : self._n] = rows * self._eff
+        G[k:, : self._n] = -rows * self._eff
         h = np.concatenate([b_up, b_lo])
-        tn = np.clip(tau, -self._eff, self._eff)
-        c = np.concatenate([-self._w * tn, np.zeros(self._m)])
+        scale = np.linalg.norm(G[:, : self._n], axis=1)
+        G[:, : self._n] /= scale[:, None]
+        h = h / scale
+        G[:, self._n :] = -np.eye(self._m)
+        xn = np.clip(tau / self._eff, -1.0, 1.0)
+        c = np.concatenate([-xn, np.zeros(self._m)])
         x = self._solve_qp(self._P, c, G, h, lb=self._lb, ub=self._ub, solver="daqp")
         if x is None or not np.all(np.isfinite(x)):
             self.failures += 1
-            return tn
-        return np.clip(np.asarray(x[: self._n], dtype=float), -self._eff, self._eff)
+            return xn * self._eff
+        return np.clip(np.asarray(x[: self._n], dtype=float), -1.0, 1.0) * self._eff
 
 
 class CBFQP(Method):

@@ -95,9 +95,7 @@ def rollout_metrics(traj: Trajectory, robot: Robot, band: Array) -> RolloutMetri
         if both.any():
             chatter = float(d[both].max())
     free = ~inband.any(axis=1)
-    transparency = float(np.abs(tau - nom)[free].max() / 1.0) if free.any() else 0.0
-    if free.any():
-        transparency = float((np.abs(tau - nom)[free] / eff).max())
+    transparency = float((np.abs(tau - nom)[free] / eff).max()) if free.any() else 0.0
     return RolloutMetrics(
         violated=bool((margin < 0.0).any()),
         depth=depth,

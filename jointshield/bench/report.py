@@ -5,7 +5,6 @@ from __future__ import annotations
 import importlib.metadata
 import os
 import platform
-from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -88,9 +87,13 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
         L.append(f"- `{m}`: {note}")
     L += ["", "## Scenarios", ""]
     for s in scen:
-        desc = SCENARIOS[s].description if s in SCENARIOS else (
-            "viability coverage: joint states (distance to a limit, speed toward it) that full-effort braking stops; "
-            "the method must hold them with a gravity-compensating nominal controller"
+        desc = (
+            SCENARIOS[s].description
+            if s in SCENARIOS
+            else (
+                "viability coverage: joint states (distance to a limit, speed toward it) that full-effort braking stops; "
+                "the method must hold them with a gravity-compensating nominal controller"
+            )
         )
         L.append(f"- `{s}`: {desc}")
     for rate in rates:

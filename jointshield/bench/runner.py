@@ -139,9 +139,7 @@ def _aba_us(robot: Robot, states: Sequence[tuple[np.ndarray, np.ndarray, np.ndar
     return (perf_counter() - t0) / max(1, len(states)) * 1e6
 
 
-def _run(
-    robot: Robot, method: str, rollout: Rollout, control_dt: float
-) -> tuple[Any, TimedController]:
+def _run(robot: Robot, method: str, rollout: Rollout, control_dt: float) -> tuple[Any, TimedController]:
     ctrl = TimedController(rollout.nominal, METHODS[method].make_filter(robot, control_dt))
     kwargs = dict(
         plant=rollout.plant,
@@ -156,7 +154,14 @@ def _run(
     except InvalidInputError:  # the plant diverged (unfiltered runs far past a limit): stop at the crossing
         ctrl = TimedController(rollout.nominal, METHODS[method].make_filter(robot, control_dt))
         traj = simulate(
-            robot, ctrl, rollout.q0, rollout.v0, rollout.duration, control_dt, stop_on_violation=True, **kwargs  # type: ignore[arg-type]
+            robot,
+            ctrl,
+            rollout.q0,
+            rollout.v0,
+            rollout.duration,
+            control_dt,
+            stop_on_violation=True,
+            **kwargs,  # type: ignore[arg-type]
         )
     return traj, ctrl
 
@@ -184,7 +189,11 @@ def run_task(task: Task) -> list[dict[str, str]]:
             states = [(last.q[k], last.v[k], np.nan_to_num(last.tau_applied[k])) for k in idx]
             aba = _aba_us(robot, states)
         step = seconds / max(1, calls) * 1e6
-        rows.append(_row(task, method, **aggregate(results), step_us=step, aba_us=aba, step_ratio=step / aba if aba else math.nan))
+        rows.append(
+            _row(
+                task, method, **aggregate(results), step_us=step, aba_us=aba, step_ratio=step / aba if aba else math.nan
+            )
+        )
     return rows
 
 
@@ -209,9 +218,7 @@ def _run_viability(task: Task, robot: Robot, dt: float, band: np.ndarray) -> lis
         agg = aggregate(results)
         cov = held / len(viable) if viable else math.nan
         note = f"{len(grid)} grid states, nominal: gravity compensation"
-        rows.append(
-            _row(task, method, **agg, viable_states=len(viable), held_states=held, coverage=cov, note=note)
-        )
+        rows.append(_row(task, method, **agg, viable_states=len(viable), held_states=held, coverage=cov, note=note))
     return rows
 
 
@@ -317,7 +324,9 @@ def run_suite(
             problem = _check_robot(spec)
             if problem is not None:
                 row = {c: "" for c in COLUMNS}
-                row.update(robot=label, scenario="-", method="-", rate_hz="-", status=problem.split(":")[0], note=problem)
+                row.update(
+                    robot=label, scenario="-", method="-", rate_hz="-", status=problem.split(":")[0], note=problem
+                )
                 if _key(row) not in done:
                     writer.write([row])
                 continue
@@ -325,7 +334,9 @@ def run_suite(
                 for rate in suite.rates:
                     task = Task(label, spec, scenario, float(rate), suite.quick, tuple(methods))
                     skipped = [
-                        _row(task, m, status="skipped", note=notes[m]) for m in notes if (label, scenario, m, _rate(rate)) not in done
+                        _row(task, m, status="skipped", note=notes[m])
+                        for m in notes
+                        if (label, scenario, m, _rate(rate)) not in done
                     ]
                     writer.write(skipped)
                     if not all(k in done for k in task.keys()):
@@ -341,15 +352,23 @@ def run_suite(
                 try:
                     rows = fut.result()
                 except Exception as exc:  # noqa: BLE001 - one failed task must not lose the others
-                    rows = [_row(t, m, status="error", note=f"{type(exc).__name__}: {exc}".replace("\n", " ")) for m in t.methods]
+                    rows = [
+                        _row(t, m, status="error", note=f"{type(exc).__name__}: {exc}".replace("\n", " "))
+                        for m in t.methods
+                    ]
                 writer.write(r for r in rows if _key(r) not in done)
                 if progress:
                     _progress(i, n, t, time.perf_counter() - t0)
     finally:
         writer.close()
     elapsed = time.perf_counter() - t0
-    meta = {"elapsed_s": elapsed, "jobs": jobs or os.cpu_count() or 1, "quick": suite.quick, "tasks_run": len(tasks)}
-    meta["method_notes"] = notes
+    meta: dict[str, Any] = {
+        "elapsed_s": elapsed,
+        "jobs": jobs or os.cpu_count() or 1,
+        "quick": suite.quick,
+        "tasks_run": len(tasks),
+        "method_notes": notes,
+    }
     (out / "run.json").write_text(json.dumps(meta, indent=2))
     return load_results(path), meta
 
@@ -370,9 +389,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--quick", action="store_true", help="three robots, 1 kHz, short rollouts (under a minute)")
     parser.add_argument("--robots", nargs="+", help="example names, profiles or URDF paths (default: all)")
-    parser.add_argument(
-        "--scenarios", nargs="+", help=f"scenarios (default all): {', '.join([*SCENARIOS, VIABILITY])}"
-    )
+    parser.add_argument("--scenarios", nargs="+", help=f"scenarios (default all): {', '.join([*SCENARIOS, VIABILITY])}")
     parser.add_argument("--rates", nargs="+", type=float, help="control rates [Hz] (default 1000 250; quick 1000)")
     parser.add_argument("--out", type=Path, default=Path("bench-results"), help="output directory")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")

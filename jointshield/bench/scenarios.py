@@ -49,6 +49,8 @@ PERTURBATION = 0.2
 #: Standard deviation of the measurement noise on q [rad] and v [rad/s].
 Q_NOISE = 1e-3
 V_NOISE = 1e-2
+#: Longest rollout of the quick suite [s].
+QUICK_DURATION = 0.6
 
 
 def rollout_seed(*parts: object) -> int:
@@ -146,7 +148,7 @@ class Scenario(ABC):
         return rollout_seed(robot.name, self.name, label)
 
     def _duration(self, quick: bool) -> float:
-        return min(self.duration, 1.0) if quick else self.duration
+        return min(self.duration, QUICK_DURATION) if quick else self.duration
 
 
 def _pd_past(robot: Robot, side: int) -> JointPD:
@@ -221,7 +223,7 @@ class VelocityLimitStart(Scenario):
             q0[robot.q_index[j]] = robot.lower[j] + 0.1 * (robot.upper[j] - robot.lower[j])
             v0[j] = -vmax[j]
             name = robot.dof_names[j]
-            dur = min(self._duration(quick), 0.5 if quick else 1.0)
+            dur = min(self._duration(quick), 0.4 if quick else 1.0)
             out.append(Rollout(name, GravityCompensation(robot), q0, v0, dur, self._seed(robot, name)))
         return out
 
@@ -239,7 +241,9 @@ class FreeFall(Scenario):
             q0 = robot.neutral()
             q0[robot.q_index[lim]] = robot.lower[lim] + frac * (robot.upper[lim] - robot.lower[lim])
             out.append(
-                Rollout(label, ZeroTorque(robot), q0, np.zeros(robot.nv), self._duration(quick), self._seed(robot, label))
+                Rollout(
+                    label, ZeroTorque(robot), q0, np.zeros(robot.nv), self._duration(quick), self._seed(robot, label)
+                )
             )
         return out
 
@@ -276,7 +280,16 @@ class SinusoidSweep(Scenario):
             _, v0, _ = reference(0.0)
             label = f"sign{int(sign):+d}"
             ctrl = ComputedTorque(robot, reference, kp=400.0, kd=40.0)
-            out.append(Rollout(label, ctrl, q0, np.minimum(np.abs(v0), speed_limit(robot)) * np.sign(v0), dur, self._seed(robot, label)))
+            out.append(
+                Rollout(
+                    label,
+                    ctrl,
+                    q0,
+                    np.minimum(np.abs(v0), speed_limit(robot)) * np.sign(v0),
+                    dur,
+                    self._seed(robot, label),
+                )
+            )
         return out
 
 
