@@ -171,3 +171,16 @@ def test_perturbed_plant_leaves_the_model_alone(robots) -> None:
     assert [robot.model.inertias[i].mass for i in range(robot.model.nbodies)] == before
     ctrl = TimedController(js.ZeroTorque(robot), METHODS["unshielded"].make_filter(robot, 1e-3))
     assert ctrl(0.0, robot.neutral(), np.zeros(robot.nv)).shape == (robot.nv,)
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if m != "cbf_qp" or has_qpsolvers()])
+def test_method_contract(robots, method: str) -> None:
+    robot = robots["planar3"]
+    ctrl = TimedController(js.GravityCompensation(robot), METHODS[method].make_filter(robot, 1e-3))
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = robot.random_configuration(rng, margin=0.01)
+        tau = ctrl(0.0, q, rng.uniform(-0.5, 0.5, robot.nv))
+        assert tau.shape == (robot.nv,) and np.all(np.isfinite(tau))
+        assert ctrl.last_nominal is not None and ctrl.last_nominal.shape == (robot.nv,)
+    assert ctrl.calls == 5 and ctrl.seconds > 0.0
