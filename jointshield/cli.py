@@ -1,4 +1,4 @@
-"""The ``jointshield`` command: ``demo``, ``simulate``, ``info`` and ``view``.
+"""The ``jointshield`` command: ``demo``, ``simulate``, ``info``, ``view`` and ``bench``.
 
 Every subcommand returns an exit status; errors raised as
 :class:`~jointshield.errors.JointShieldError` print ``error: <message>`` to stderr and give 2.
@@ -187,6 +187,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rest(args: Sequence[str]) -> list[str]:
+    """The arguments handed on to a sub-tool, without argparse's ``--`` separator."""
+    rest = list(args)
+    return rest[1:] if rest[:1] == ["--"] else rest
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     try:
         viz = importlib.import_module("jointshield.viz")
@@ -194,7 +200,13 @@ def _cmd_view(args: argparse.Namespace) -> int:
         raise ConfigurationError(
             f"'jointshield view' needs jointshield.viz, which could not be imported: {exc}"
         ) from exc
-    return int(viz.view_main(list(args.args)))
+    return int(viz.view_main(_rest(args.args)))
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench.runner import main as bench_main
+
+    return int(bench_main(_rest(args.args)))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -232,6 +244,10 @@ def _parser() -> argparse.ArgumentParser:
     view = sub.add_parser("view", help="view saved trajectories (needs jointshield.viz)")
     view.add_argument("args", nargs=argparse.REMAINDER, help="arguments for the viewer")
     view.set_defaults(func=_cmd_view)
+
+    bench = sub.add_parser("bench", help="the URDF benchmark suite (see docs/benchmark.md)")
+    bench.add_argument("args", nargs=argparse.REMAINDER, help="arguments for the benchmark runner")
+    bench.set_defaults(func=_cmd_bench)
     return parser
 
 
@@ -249,8 +265,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit status: 0 on success, 2 on a jointshield error or a usage error.
     """
     parser = _parser()
+    args_list = sys.argv[1:] if argv is None else list(argv)
+    if args_list and args_list[0] in ("view", "bench") and len(args_list) > 1 and args_list[1] not in ("-h", "--help"):
+        # these hand every remaining argument, options included, to their own parser
+        args_list = [args_list[0], "--", *args_list[1:]]
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
+        args = parser.parse_args(args_list)
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
