@@ -1,0 +1,295 @@
+"""Soak test: randomised adversarial rollouts of the default shield per arm.
+
+Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 10000 --jobs N --seed S``;
+replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it).
+
+Each rollout (0.3–1 s) draws from its own seed: a start with every limited joint inside, near
+(in its band), exactly on, or beyond (up to 0.05 rad) a limit, a random speed up to ``v_max`` (toward a near limit, no faster than half
+the speed full braking stops in the remaining distance);
+a nominal controller (joint PD with a target up to 0.5 rad past the limits and stiffness up to
+2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort limits switched
+every 20–100 ms, gravity compensation); and faults (Gaussian noise on q up to 1e-3 rad and on v up
+to 1e-2 rad/s, one control period of delay, a 250 Hz loop, a plant whose inertias are off by
+±20 %, a disturbance torque of up to 10 % of the effort limits added after the shield).
+
+A rollout *violates* when a limited joint is outside its limits after every joint has been
+inside (a start beyond a limit is not a violation until the shield has brought it back), or
+when it never comes back. It is *non-finite* when the shield returns a NaN/inf torque or raises.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing
+import os
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from functools import cache
+
+import numpy as np
+import pinocchio as pin
+
+from ..controllers import BangBang, GravityCompensation, JointPD
+from ..errors import ConfigurationError, JointShieldError
+from ..robot import Robot
+from ..shield import Shield
+from ..simulation import simulate
+
+__all__ = ["Rollout", "RolloutResult", "draw_rollout", "main", "run_rollout", "scaled_plant"]
+
+CONTROLLERS = ("pd_past", "bangbang", "random", "gravity")
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """The randomised settings of one rollout (all drawn from ``seed``)."""
+
+    robot: str
+    seed: int
+    duration: float
+    control_dt: float
+    controller: str
+    kp: float
+    start_modes: tuple[str, ...]
+    q_noise: float
+    v_noise: float
+    delay: int
+    mass_scale: float
+    disturbance: float
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """Outcome of one rollout.
+
+    Attributes
+    ----------
+    violation_depth:
+        Deepest excursion past a limit after the first time every joint was inside [rad]
+        (0 when none; ``inf`` when the arm never came back inside).
+    peak_effort_ratio:
+        Largest ``|τ|/effort`` of the shield's torque.
+    peak_speed_ratio:
+        Largest ``|v|/v_max`` over the limited joints (after the first 50 ms).
+    finite:
+        Every shield torque was finite and no exception was raised.
+    error:
+        The exception message when one was raised.
+    """
+
+    rollout: Rollout
+    violation_depth: float
+    peak_effort_ratio: float
+    peak_speed_ratio: float
+    finite: bool
+    error: str = ""
+
+
+def scaled_plant(robot: Robot, scale: float) -> Robot:
+    """A copy of ``robot`` whose link masses and inertias are multiplied by ``scale``."""
+    model = pin.Model(robot.model)
+    for i in range(1, model.njoints):
+        inert = model.inertias[i]
+        model.inertias[i] = pin.Inertia(inert.mass * scale, inert.lever, inert.inertia * scale)
+    return Robot(model, name=f"{robot.name}×{scale:g}")
+
+
+@cache
+def _robot(name: str) -> Robot:
+    return Robot.load(name)
+
+
+@cache
+def _shield(name: str, control_dt: float) -> Shield:
+    return Shield(_robot(name), control_dt=control_dt)
+
+
+@cache
+def _plant(name: str, scale: float) -> Robot:
+    return scaled_plant(_robot(name), scale)
+
+
+def draw_rollout(robot: str, seed: int) -> Rollout:
+    """Draw the settings of rollout ``seed`` on ``robot``."""
+    rng = np.random.default_rng(seed)
+    r = _robot(robot)
+    n = int(r.limited.sum())
+    modes = tuple(str(m) for m in rng.choice(["inside", "near", "on", "beyond"], size=n, p=[0.4, 0.3, 0.15, 0.15]))
+    return Rollout(
+        robot=robot,
+        seed=seed,
+        duration=float(rng.uniform(0.3, 1.0)),
+        control_dt=float(rng.choice([1e-3, 4e-3], p=[0.8, 0.2])),
+        controller=str(rng.choice(CONTROLLERS, p=[0.4, 0.2, 0.3, 0.1])),
+        kp=float(np.exp(rng.uniform(np.log(50.0), np.log(2000.0)))),
+        start_modes=modes,
+        q_noise=float(rng.uniform(0.0, 1e-3)) if rng.random() < 0.3 else 0.0,
+        v_noise=float(rng.uniform(0.0, 1e-2)) if rng.random() < 0.3 else 0.0,
+        delay=int(rng.random() < 0.2),
+        mass_scale=float(rng.choice([0.8, 1.0, 1.2], p=[0.15, 0.7, 0.15])),
+        disturbance=float(rng.uniform(0.0, 0.1)) if rng.random() < 0.2 else 0.0,
+    )
+
+
+def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A start the shield can be held to: a joint near or on a limit moves toward it no faster
+    than half the speed from which full braking stops it there; other speeds are up to
+    ``v_max`` either way (a joint beyond a limit may move further out).
+    """
+    q = r.random_configuration(rng, margin=0.0)
+    vmax = np.where(r.velocity_limit > 0, r.velocity_limit, 1.0)
+    v = rng.uniform(-1.0, 1.0, r.nv) * vmax
+    band = shield.parameters.band
+    brake = shield.parameters.brake_acceleration
+    for k, i in enumerate(np.flatnonzero(r.limited)):
+        lo, up = r.lower[i], r.upper[i]
+        upper = rng.random() < 0.5
+        sign = 1.0 if upper else -1.0
+        mode = ro.start_modes[k]
+        if mode == "inside":
+            continue
+        if mode == "near":
+            d = band[i] * rng.uniform(0.0, 1.0) ** 2  # biased toward a hair from the limit
+            q[r.q_index[i]] = up - d if upper else lo + d
+        elif mode == "on":
+            d = 0.0
+            q[r.q_index[i]] = up if upper else lo
+        else:
+            q[r.q_index[i]] = up + rng.uniform(0.0, 0.05) if upper else lo - rng.uniform(0.0, 0.05)
+            continue
+        toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d))
+        v[i] = sign * rng.uniform(-vmax[i], toward_max)
+    return q, v
+
+
+def run_rollout(robot: str, seed: int) -> RolloutResult:
+    """Run rollout ``seed`` on ``robot`` (deterministic: the same seed replays the same run)."""
+    ro = draw_rollout(robot, seed)
+    r = _robot(robot)
+    shield = _shield(robot, ro.control_dt)
+    rng = np.random.default_rng([seed, 1])
+    q0, v0 = _start(r, shield, ro, rng)
+    effort = np.asarray(r.effort_limit, dtype=float)
+    lim = r.limited
+    if ro.controller == "pd_past":
+        target = r.neutral()
+        over = rng.uniform(0.0, 0.5, r.nv)
+        side = rng.random(r.nv) < 0.5
+        idx = r.q_index[lim]
+        target[idx] = np.where(side[lim], r.upper[lim] + over[lim], r.lower[lim] - over[lim])
+        nominal = JointPD(r, target, kp=ro.kp, kd=2.0 * math.sqrt(ro.kp))
+    elif ro.controller == "bangbang":
+        nominal = BangBang(r, np.where(rng.random(r.nv) < 0.5, -1.0, 1.0))
+    elif ro.controller == "gravity":
+        nominal = GravityCompensation(r)
+    else:
+        period = rng.uniform(0.02, 0.1)
+        levels = rng.uniform(-3.0, 3.0, (int(ro.duration / period) + 2, r.nv)) * effort
+
+        def nominal(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return np.array(levels[int(t / period)])
+
+    dist = rng.normal(0.0, 1.0, (int(round(ro.duration / ro.control_dt)) + 2, r.nv)) * ro.disturbance * effort
+    dist = np.clip(dist, -ro.disturbance * effort, ro.disturbance * effort)
+    shielded = shield.wrap(nominal)
+    outputs: list[np.ndarray] = []
+
+    def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        tau = shielded(t, q, v)
+        outputs.append(tau)
+        return tau + dist[int(round(t / ro.control_dt))]
+
+    plant = _plant(robot, ro.mass_scale) if ro.mass_scale != 1.0 else None
+    try:
+        traj = simulate(r, controller, q0, v0, duration=ro.duration, control_dt=ro.control_dt, plant=plant,
+                        q_noise=ro.q_noise, v_noise=ro.v_noise, delay=ro.delay, seed=seed)  # fmt: skip
+    except (JointShieldError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
+        return RolloutResult(ro, math.nan, math.nan, math.nan, False, f"{type(exc).__name__}: {exc}")
+    taus = np.array(outputs)
+    finite = bool(np.isfinite(taus).all())
+    margin = traj.margin[:, lim]
+    inside = (margin >= 0.0).all(axis=1)
+    if not inside.any():
+        depth = math.inf
+    else:
+        k = int(np.argmax(inside))
+        depth = float(max(0.0, -margin[k:].min()))
+    vmax = np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
+    skip = int(round(0.05 / ro.control_dt))
+    speed = np.abs(traj.v[skip:, lim]) / vmax[lim]
+    return RolloutResult(
+        ro,
+        violation_depth=depth,
+        peak_effort_ratio=float(np.max(np.abs(taus) / effort)) if finite else math.inf,
+        peak_speed_ratio=float(speed.max()) if speed.size else 0.0,
+        finite=finite,
+    )
+
+
+def _job(args: tuple[str, int]) -> RolloutResult:
+    return run_rollout(*args)
+
+
+def summarise(results: Sequence[RolloutResult]) -> str:
+    """One Markdown table row per robot: counts and worst cases."""
+    lines = [
+        "| robot | rollouts | violations | never returned | non-finite/errors | worst depth [rad] (seed) |"
+        " peak abs(τ)/effort (seed) | peak abs(v)/vmax (seed) |",
+        "|---|---:|---:|---:|---:|---|---|---|",
+    ]
+    for name in dict.fromkeys(r.rollout.robot for r in results):
+        rs = [r for r in results if r.rollout.robot == name]
+        ok = [r for r in rs if r.finite]
+        viol = [r for r in ok if r.violation_depth > 0.0]
+        never = [r for r in ok if math.isinf(r.violation_depth)]
+        bad = [r for r in rs if not r.finite]
+        wd = max(ok, key=lambda r: r.violation_depth, default=None)
+        we = max(ok, key=lambda r: r.peak_effort_ratio, default=None)
+        wv = max(ok, key=lambda r: r.peak_speed_ratio, default=None)
+
+        def cell(r: RolloutResult | None, x: float) -> str:
+            return "-" if r is None else f"{x:.3g} ({r.rollout.seed})"
+
+        lines.append(
+            f"| {name} | {len(rs)} | {len(viol)} | {len(never)} | {len(bad)} | "
+            f"{cell(wd, wd.violation_depth if wd else 0.0)} | {cell(we, we.peak_effort_ratio if we else 0.0)} | "
+            f"{cell(wv, wv.peak_speed_ratio if wv else 0.0)} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the soak and print the summary; returns 1 when a violation or a NaN was found."""
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.soak", description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", nargs="+", default=["panda", "ur5", "ur10", "xarm7"], help="example robot names")
+    parser.add_argument("--rollouts", type=int, default=1000, help="rollouts per robot")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
+    parser.add_argument("--seed", type=int, default=0, help="rollout i of a robot uses seed SEED + i")
+    parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
+    parser.add_argument("--list", action="store_true", help="print every violating or non-finite rollout")
+    args = parser.parse_args(None if argv is None else list(argv))
+    if args.rollouts < 1 or args.jobs < 1:
+        raise ConfigurationError(f"--rollouts and --jobs must be >= 1; got {args.rollouts}, {args.jobs}")
+    if args.replay is not None:
+        for name in args.robots:
+            res = run_rollout(name, args.replay)
+            print(asdict(res))
+        return 0
+    tasks = [(name, args.seed + i) for name in args.robots for i in range(args.rollouts)]
+    if args.jobs == 1:
+        results = [_job(t) for t in tasks]
+    else:
+        with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
+            results = pool.map(_job, tasks, chunksize=8)
+    print(summarise(results))
+    failures = [r for r in results if not r.finite or r.violation_depth > 0.0]
+    if args.list:
+        for r in failures:
+            print(r.rollout.robot, r.rollout.seed, f"depth={r.violation_depth:.3g}", r.error, asdict(r.rollout))
+    print(f"\n{len(results)} rollouts, {len(failures)} with a violation, a NaN or an error")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
