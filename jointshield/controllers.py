@@ -21,6 +21,8 @@ class Controller(ABC):
     """A nominal torque controller ``(t, q, v) -> tau`` of shape ``(nv,)`` [N·m]."""
 
     def __init__(self, robot: Robot) -> None:
+        if not isinstance(robot, Robot):
+            raise ConfigurationError(f"robot must be a jointshield.Robot; got {type(robot).__name__}")
         self.robot = robot
         self._data = robot.model.createData()
 
@@ -29,11 +31,19 @@ class Controller(ABC):
         """Return the torque ``(nv,)`` at time ``t`` [s] and state ``(q, v)``."""
 
     def _gains(self, x: ArrayLike, what: str) -> Array:
-        arr = np.asarray(x, dtype=float)
+        arr = _real(x, what)
         arr = np.full(self.robot.nv, float(arr)) if arr.ndim == 0 else arr
         if arr.shape != (self.robot.nv,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
             raise ConfigurationError(f"{what} must be >= 0, a scalar or shape ({self.robot.nv},); got {x!r}")
         return arr
+
+
+def _real(x: object, what: str) -> Array:
+    """``x`` as a float array; :class:`ConfigurationError` for strings, complex or object values."""
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "biuf":
+        raise ConfigurationError(f"{what} must be real numbers; got {x!r}")
+    return np.array(arr, dtype=float)
 
 
 class ZeroTorque(Controller):
@@ -69,9 +79,11 @@ class JointPD(Controller):
         self, robot: Robot, q_target: ArrayLike, kp: ArrayLike = 100.0, kd: ArrayLike = 20.0, gravity: bool = True
     ) -> None:
         super().__init__(robot)
-        self.q_target = np.array(q_target, dtype=float)
+        self.q_target = _real(q_target, "q_target")
         if self.q_target.shape != (robot.nq,):
             raise ConfigurationError(f"q_target must have shape ({robot.nq},); got {self.q_target.shape}")
+        if not np.all(np.isfinite(self.q_target)):
+            raise ConfigurationError(f"q_target must be finite; got {self.q_target.tolist()}")
         self.kp = self._gains(kp, "kp")
         self.kd = self._gains(kd, "kd")
         self.gravity = gravity
@@ -99,6 +111,8 @@ class ComputedTorque(Controller):
         kd: ArrayLike = 40.0,
     ) -> None:
         super().__init__(robot)
+        if not callable(reference):
+            raise ConfigurationError(f"reference must be callable t -> (q*, v*, a*); got {type(reference).__name__}")
         self.reference = reference
         self.kp = self._gains(kp, "kp")
         self.kd = self._gains(kd, "kd")
@@ -117,7 +131,12 @@ class BangBang(Controller):
 
     def __init__(self, robot: Robot, sign: ArrayLike = 1.0) -> None:
         super().__init__(robot)
-        sg = np.sign(np.broadcast_to(np.asarray(sign, dtype=float), (robot.nv,)))
+        raw = _real(sign, "sign")
+        if raw.ndim not in (0, 1) or (raw.ndim == 1 and raw.shape != (robot.nv,)):
+            raise ConfigurationError(f"sign must be a scalar or shape ({robot.nv},); got shape {raw.shape}")
+        if not np.all(np.isfinite(raw)) or np.any(raw == 0.0):
+            raise ConfigurationError(f"sign must be +1 or -1 per DoF; got {raw.tolist()}")
+        sg = np.sign(np.broadcast_to(raw, (robot.nv,)))
         self.tau = sg * np.asarray(robot.effort_limit, dtype=float)
 
     def __call__(self, t: float, q: Array, v: Array) -> Array:

@@ -137,7 +137,18 @@ def _check_urdf(path: Path) -> None:
         raise RobotLoadError(f"malformed URDF {path}: root element is <{root.tag}>, expected <robot>", str(path))
 
 
+def _real(value: object, what: str) -> float:
+    """``value`` as a float, or a :class:`ConfigurationError` naming ``what``."""
+    if isinstance(value, (str, bytes, bool, complex)) or value is None:
+        raise ConfigurationError(f"{what} must be a real number; got {value!r}")
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"{what} must be a real number; got {value!r}") from exc
+
+
 def _per_dof(values: Mapping[str, float] | Sequence[float] | float | None, names: list[str], what: str) -> Array | None:
+    """Per-DoF override ``(nv,)``: NaN where the URDF's value is kept. Values must be finite and >= 0."""
     if values is None:
         return None
     out = np.full(len(names), np.nan)
@@ -145,13 +156,26 @@ def _per_dof(values: Mapping[str, float] | Sequence[float] | float | None, names
         for k, val in values.items():
             if k not in names:
                 raise UnknownJointError(k, names)
-            out[names.index(k)] = float(val)
-        return out
-    arr = np.asarray(values, dtype=float)
-    if arr.ndim == 0:
-        return np.full(len(names), float(arr))
-    if arr.shape != (len(names),):
-        raise ConfigurationError(f"{what} must be a scalar, a mapping or shape ({len(names)},); got {arr.shape}")
+            out[names.index(k)] = _real(val, f"{what}[{k!r}]")
+        arr = out
+    else:
+        if isinstance(values, (str, bytes)):
+            raise ConfigurationError(f"{what} must be a number, a sequence of {len(names)} numbers or a mapping; got {values!r}")
+        try:
+            arr = np.asarray(values, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(
+                f"{what} must be a number, a sequence of {len(names)} numbers or a mapping; got {values!r}"
+            ) from exc
+        if arr.ndim == 0:
+            arr = np.full(len(names), float(arr))
+        if arr.shape != (len(names),):
+            raise ConfigurationError(f"{what} must be a scalar, a mapping or shape ({len(names)},); got {arr.shape}")
+    given = np.isfinite(arr) | np.isinf(arr) if isinstance(values, Mapping) else np.ones(len(names), dtype=bool)
+    bad = [names[i] for i in np.flatnonzero(given & ~(np.isfinite(arr) & (arr >= 0.0)))]
+    if bad:
+        vals = {names[i]: float(arr[i]) for i in range(len(names)) if names[i] in bad}
+        raise ConfigurationError(f"{what} must be finite and >= 0; got {vals}")
     return arr
 
 
@@ -194,6 +218,8 @@ class Robot:
     q_index: NDArray[np.int64] = field(init=False)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.model, pin.Model):
+            raise ConfigurationError(f"model must be a pinocchio.Model; got {type(self.model).__name__}")
         m = self.model
         nv = m.nv
         self.dof_names = [""] * nv
@@ -213,6 +239,12 @@ class Robot:
                     if lo > up:
                         raise LimitsError(
                             f"joint {self.dof_names[iv]!r} has lower limit {lo:.6g} > upper limit {up:.6g}"
+                        )
+                    if lo == up and lo != 0.0:
+                        # lower == upper == 0 is how URDF parsers report "no limits given"
+                        raise LimitsError(
+                            f"joint {self.dof_names[iv]!r} has zero-width limits [{lo:.6g}, {up:.6g}]; "
+                            "lock it (locked_joints=) or give it a range"
                         )
                     if np.isfinite(lo) and np.isfinite(up) and lo < up and abs(up - lo) < 1e30:
                         self.lower[iv], self.upper[iv] = lo, up
@@ -257,6 +289,8 @@ class Robot:
         name:
             A label; default the URDF's ``<robot name>``.
         """
+        if isinstance(package_dirs, (str, os.PathLike)):
+            package_dirs = [package_dirs]
         p = Path(path)
         _check_urdf(p)
         try:
@@ -275,7 +309,12 @@ class Robot:
                 jid = joint_names.index(jname)
                 q_ref[full.joints[jid].idx_q] = val
                 ids.append(jid)
-            model = pin.buildReducedModel(full, ids, q_ref)
+            if full.nv == sum(full.joints[i].nv for i in ids):
+                raise RobotLoadError(f"URDF {p}: locking {sorted(locks)} leaves no movable joint", str(p))
+            try:
+                model = pin.buildReducedModel(full, ids, q_ref)
+            except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare exceptions
+                raise RobotLoadError(f"Pinocchio could not lock {sorted(locks)} in URDF {p}: {exc}", str(p)) from exc
         names = cls._dof_names(model)
         return cls(
             model=model,
@@ -337,6 +376,23 @@ class Robot:
             raise RobotLoadError(f"profile {p}: unknown keys {unknown}; valid keys are: {sorted(allowed)}", str(p))
         if ("urdf" in data) == ("example" in data):
             raise RobotLoadError(f"profile {p} must give exactly one of 'urdf' or 'example'", str(p))
+        types: dict[str, tuple[type, ...]] = {
+            "name": (str,),
+            "urdf": (str,),
+            "example": (str,),
+            "description": (str,),
+            "package_dirs": (list,),
+            "locked_joints": (list, dict),
+            "effort_limit": (dict, int, float, list),
+            "velocity_limit": (dict, int, float, list),
+        }
+        for key, ok in types.items():
+            if key in data and (not isinstance(data[key], ok) or isinstance(data[key], bool)):
+                words = {"str": "a string", "list": "an array", "dict": "a table", "int": "a number", "float": "a number"}
+                kinds = " or ".join(dict.fromkeys(words[t.__name__] for t in ok))
+                raise RobotLoadError(f"profile {p}: {key!r} must be {kinds}; got {data[key]!r}", str(p))
+        if not all(isinstance(d, str) for d in data.get("package_dirs", [])):
+            raise RobotLoadError(f"profile {p}: 'package_dirs' must be an array of strings", str(p))
         kwargs: dict[str, Any] = {"name": data.get("name", p.stem)}
         for key in ("locked_joints", "effort_limit", "velocity_limit"):
             if key in data:
@@ -372,18 +428,28 @@ class Robot:
     @staticmethod
     def _lock_values(model: pin.Model, locked: Mapping[str, float] | Sequence[str]) -> dict[str, float]:
         joint_names = list(model.names)[1:]
+        if isinstance(locked, (str, bytes)) or not isinstance(locked, Iterable):
+            raise ConfigurationError(
+                f"locked_joints must be a list of joint names or a mapping name -> value; got {locked!r}"
+            )
         items = locked.items() if isinstance(locked, Mapping) else ((n, None) for n in locked)
         out: dict[str, float] = {}
         for jname, val in items:
             if jname not in joint_names:
-                raise UnknownJointError(jname, joint_names)
+                raise UnknownJointError(str(jname), joint_names)
             jm = model.joints[joint_names.index(jname) + 1]
             if jm.nq != 1:
                 raise ConfigurationError(f"joint {jname!r} has nq={jm.nq}; only one-DoF joints can be locked")
+            lo, up = float(model.lowerPositionLimit[jm.idx_q]), float(model.upperPositionLimit[jm.idx_q])
+            bounded = np.isfinite(lo) and np.isfinite(up) and lo < up and abs(up - lo) < 1e30
             if val is None:
-                lo, up = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
-                val = 0.5 * (lo + up) if np.isfinite(lo) and np.isfinite(up) and abs(up - lo) < 1e30 else 0.0
-            out[jname] = float(val)
+                val = 0.5 * (lo + up) if bounded else 0.0
+            x = _real(val, f"locked value of joint {jname!r}")
+            if not np.isfinite(x):
+                raise ConfigurationError(f"locked value of joint {jname!r} must be finite; got {x!r}")
+            if bounded and not lo <= x <= up:
+                raise LimitsError(f"locked value {x:.6g} of joint {jname!r} is outside its limits [{lo:.6g}, {up:.6g}]")
+            out[jname] = x
         return out
 
     @property
@@ -422,6 +488,9 @@ class Robot:
         """A configuration ``(nq,)`` drawn uniformly inside the limits, ``margin`` (a share of
         each range) away from them; unlimited revolute DoFs in ``[-π, π]``.
         """
+        m = _real(margin, "margin")
+        if not 0.0 <= m < 0.5:
+            raise ConfigurationError(f"margin must be in [0, 0.5) (a share of each range); got {margin!r}")
         q = self.neutral()
         for j in range(1, self.model.njoints):
             jm = self.model.joints[j]

@@ -26,9 +26,28 @@ Array = NDArray[np.float64]
 __all__ = ["ContinuousResult", "simulate", "simulate_continuous"]
 
 
+def _real_array(x: object, what: str) -> Array:
+    """A float copy of ``x``; :class:`InvalidInputError` for strings, complex or object arrays."""
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "biuf":
+        raise InvalidInputError(f"{what} must be a real numeric array; got dtype {arr.dtype} ({type(x).__name__})")
+    return np.array(arr, dtype=float)
+
+
+def _number(x: object, what: str) -> float:
+    if isinstance(x, (str, bytes, bool, complex)) or x is None:
+        raise ConfigurationError(f"{what} must be a real number; got {x!r}")
+    try:
+        return float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"{what} must be a real number; got {x!r}") from exc
+
+
 def _state(robot: Robot, q0: ArrayLike, v0: ArrayLike | None) -> tuple[Array, Array]:
-    q = np.array(q0, dtype=float)
-    v = np.zeros(robot.nv) if v0 is None else np.array(v0, dtype=float)
+    if not isinstance(robot, Robot):
+        raise ConfigurationError(f"robot must be a jointshield.Robot; got {type(robot).__name__}")
+    q = _real_array(q0, "q0")
+    v = np.zeros(robot.nv) if v0 is None else _real_array(v0, "v0")
     if q.shape != (robot.nq,):
         raise InvalidInputError(f"q0 must have shape ({robot.nq},); got {q.shape}")
     if v.shape != (robot.nv,):
@@ -100,22 +119,45 @@ def simulate(
         trajectory is truncated there); useful for unshielded runs that would diverge.
     """
     q, v = _state(robot, q0, v0)
-    if not (math.isfinite(duration) and duration > 0.0):
+    if not callable(controller):
+        raise ConfigurationError(f"controller must be callable (t, q, v) -> tau; got {type(controller).__name__}")
+    if not (math.isfinite(_number(duration, "duration")) and duration > 0.0):
         raise ConfigurationError(f"duration must be a positive number of seconds; got {duration!r}")
-    if not (math.isfinite(control_dt) and control_dt > 0.0):
+    if not (math.isfinite(_number(control_dt, "control_dt")) and control_dt > 0.0):
         raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
+    if duration < control_dt * (1.0 - 1e-9):
+        raise ConfigurationError(
+            f"duration ({duration!r} s) is shorter than one control period ({control_dt!r} s); nothing to simulate"
+        )
     if integrator not in ("euler", "rk4"):
         raise ConfigurationError(f"integrator must be 'euler' or 'rk4'; got {integrator!r}")
-    if delay < 0 or int(delay) != delay:
+    dl = _number(delay, "delay")
+    if not math.isfinite(dl) or dl < 0 or int(dl) != dl:
         raise ConfigurationError(f"delay must be a whole number of control periods >= 0; got {delay!r}")
-    if q_noise < 0 or v_noise < 0:
-        raise ConfigurationError("q_noise and v_noise must be >= 0")
-    nsub = substeps if substeps is not None else max(1, math.ceil(control_dt / 1e-4 - 1e-9))
+    delay = int(dl)
+    for name, val in (("q_noise", q_noise), ("v_noise", v_noise)):
+        x = _number(val, name)
+        if not (math.isfinite(x) and x >= 0.0):
+            raise ConfigurationError(f"{name} must be a finite standard deviation >= 0; got {val!r}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise ConfigurationError(f"seed must be an integer or None; got {seed!r}")
+    if substeps is not None and (isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer))):
+        raise ConfigurationError(f"substeps must be a whole number >= 1; got {substeps!r}")
+    nsub = int(substeps) if substeps is not None else max(1, math.ceil(control_dt / 1e-4 - 1e-9))
     if nsub < 1:
         raise ConfigurationError(f"substeps must be >= 1; got {substeps!r}")
+    if plant is not None and not isinstance(plant, Robot):
+        raise ConfigurationError(f"plant must be a jointshield.Robot; got {type(plant).__name__}")
     plant_robot = plant if plant is not None else robot
     if plant_robot.nq != robot.nq or plant_robot.nv != robot.nv:
-        raise ConfigurationError("plant must have the same nq and nv as robot")
+        raise ConfigurationError(
+            f"plant must have the same nq and nv as robot; got nq={plant_robot.nq}, nv={plant_robot.nv} "
+            f"for nq={robot.nq}, nv={robot.nv}"
+        )
+    if plant_robot.dof_names != robot.dof_names:
+        raise ConfigurationError(
+            f"plant joints {plant_robot.dof_names} differ from the robot's joints {robot.dof_names}"
+        )
     model = plant_robot.model
     data = model.createData()
     effort = np.asarray(plant_robot.effort_limit, dtype=float)
@@ -140,7 +182,7 @@ def simulate(
         if q_noise > 0.0 or v_noise > 0.0:
             qm = pin.integrate(model, q, rng.normal(0.0, q_noise, robot.nv)) if q_noise > 0.0 else q
             vm = v + rng.normal(0.0, v_noise, robot.nv) if v_noise > 0.0 else v
-        cmd = np.asarray(controller(float(T[k]), qm.copy(), vm.copy()), dtype=float)
+        cmd = _real_array(controller(float(T[k]), qm.copy(), vm.copy()), "controller output")
         if cmd.shape != (robot.nv,):
             raise InvalidInputError(f"controller returned shape {cmd.shape}; expected ({robot.nv},)")
         if not np.all(np.isfinite(cmd)):
