@@ -160,7 +160,9 @@ def _per_dof(values: Mapping[str, float] | Sequence[float] | float | None, names
         arr = out
     else:
         if isinstance(values, (str, bytes)):
-            raise ConfigurationError(f"{what} must be a number, a sequence of {len(names)} numbers or a mapping; got {values!r}")
+            raise ConfigurationError(
+                f"{what} must be a number, a sequence of {len(names)} numbers or a mapping; got {values!r}"
+            )
         try:
             arr = np.asarray(values, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -388,7 +390,13 @@ class Robot:
         }
         for key, ok in types.items():
             if key in data and (not isinstance(data[key], ok) or isinstance(data[key], bool)):
-                words = {"str": "a string", "list": "an array", "dict": "a table", "int": "a number", "float": "a number"}
+                words = {
+                    "str": "a string",
+                    "list": "an array",
+                    "dict": "a table",
+                    "int": "a number",
+                    "float": "a number",
+                }
                 kinds = " or ".join(dict.fromkeys(words[t.__name__] for t in ok))
                 raise RobotLoadError(f"profile {p}: {key!r} must be {kinds}; got {data[key]!r}", str(p))
         if not all(isinstance(d, str) for d in data.get("package_dirs", [])):

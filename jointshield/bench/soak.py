@@ -23,7 +23,7 @@ import argparse
 import math
 import multiprocessing
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from functools import cache
 
@@ -172,6 +172,7 @@ def run_rollout(robot: str, seed: int) -> RolloutResult:
     q0, v0 = _start(r, shield, ro, rng)
     effort = np.asarray(r.effort_limit, dtype=float)
     lim = r.limited
+    nominal: Callable[[float, np.ndarray, np.ndarray], np.ndarray]
     if ro.controller == "pd_past":
         target = r.neutral()
         over = rng.uniform(0.0, 0.5, r.nv)
@@ -187,8 +188,10 @@ def run_rollout(robot: str, seed: int) -> RolloutResult:
         period = rng.uniform(0.02, 0.1)
         levels = rng.uniform(-3.0, 3.0, (int(ro.duration / period) + 2, r.nv)) * effort
 
-        def nominal(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        def random_torque(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
             return np.array(levels[int(t / period)])
+
+        nominal = random_torque
 
     dist = rng.normal(0.0, 1.0, (int(round(ro.duration / ro.control_dt)) + 2, r.nv)) * ro.disturbance * effort
     dist = np.clip(dist, -ro.disturbance * effort, ro.disturbance * effort)

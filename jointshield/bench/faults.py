@@ -1,0 +1,194 @@
+"""Velocity limits, faults in the loop and chatter of the default shield, per arm.
+
+Run ``python -m jointshield.bench.faults velocity|faults|chatter [--robots panda ur5 …]``;
+``chatter --figure PATH`` also draws the per-step torque change of every arm.
+
+* ``velocity``: peak ``|v|/v_max`` while the nominal asks for more speed than allowed: a joint PD
+  from the lower limits to 0.3 rad past the upper limits (``kp`` 2000 N·m/rad), and bang-bang.
+* ``faults``: the smallest margin to a limit [rad] (negative: violated) of a joint PD pushing
+  0.3 rad past the upper limits, with one fault at a time: plant inertias scaled, Gaussian noise
+  on q or v, whole control periods of delay, a 250 Hz loop.
+* ``chatter``: a joint PD holding every joint 0.3 rad past its upper limit; after the approach
+  transient (``--settle`` s) the largest per-step change of the shield's torque as a share of
+  the effort limit.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..controllers import BangBang, Controller, JointPD
+from ..errors import ConfigurationError
+from ..robot import Robot
+from ..shield import Shield
+from ..simulation import simulate
+from ..trajectory import Trajectory
+from .soak import scaled_plant
+
+__all__ = ["DEFAULT_ROBOTS", "FaultRun", "chatter", "fault_run", "main", "velocity_tolerance"]
+
+DEFAULT_ROBOTS = ("panda", "ur3", "ur5", "ur10", "xarm7", "z1", "so101", "kinova", "baxter", "talos_arm")
+FAULTS = ("none", "mass", "q_noise", "v_noise", "delay", "dt")
+
+
+def _past_upper(robot: Robot, overshoot: float = 0.3) -> np.ndarray:
+    q = robot.neutral()
+    lim = robot.limited
+    q[robot.q_index[lim]] = robot.upper[lim] + overshoot
+    return q
+
+
+def _speed_ratio(robot: Robot, traj: Trajectory) -> float:
+    lim = robot.limited & (robot.velocity_limit > 0)
+    return float(np.max(np.abs(traj.v[:, lim]) / robot.velocity_limit[lim]))
+
+
+def velocity_tolerance(robot: Robot, *, duration: float = 1.5, kp: float = 2000.0) -> dict[str, float]:
+    """Peak ``|v|/v_max`` over the limited joints and the minimum margin [rad] per scenario:
+    ``"pd"`` (from near the lower limits to past the upper limits) and ``"bangbang"`` (+ and −).
+    """
+    shield = Shield(robot)
+    lim = robot.limited
+    q0 = robot.neutral()
+    q0[robot.q_index[lim]] = robot.lower[lim] + 0.1 * (robot.upper[lim] - robot.lower[lim])
+    out: dict[str, float] = {}
+    runs: dict[str, Controller] = {
+        "pd": JointPD(robot, _past_upper(robot), kp=kp, kd=2.0 * np.sqrt(kp)),
+        "bangbang+": BangBang(robot, 1.0),
+        "bangbang-": BangBang(robot, -1.0),
+    }
+    for name, nominal in runs.items():
+        traj = simulate(robot, shield.wrap(nominal), q0 if name == "pd" else robot.neutral(), duration=duration)
+        out[f"{name} speed"] = _speed_ratio(robot, traj)
+        out[f"{name} margin"] = float(traj.min_margin[lim].min())
+    return out
+
+
+@dataclass(frozen=True)
+class FaultRun:
+    """One faulted run: the fault, its level, the minimum margin [rad] and peak ``|v|/v_max``."""
+
+    robot: str
+    fault: str
+    level: float
+    min_margin: float
+    peak_speed_ratio: float
+    worst_joint: str
+
+
+def fault_run(robot: Robot, fault: str, level: float, *, duration: float = 2.0, seed: int = 0) -> FaultRun:
+    """Run a joint PD pushing 0.3 rad past every upper limit (``kp`` 200) with one fault.
+
+    Parameters
+    ----------
+    fault:
+        ``"none"``, ``"mass"`` (plant masses and inertias × ``level``), ``"q_noise"`` /
+        ``"v_noise"`` (standard deviation ``level`` [rad], [rad/s]), ``"delay"`` (``level``
+        control periods) or ``"dt"`` (control period ``level`` [s] for the shield and the loop).
+    """
+    if fault not in FAULTS:
+        raise ConfigurationError(f"fault must be one of {', '.join(FAULTS)}; got {fault!r}")
+    dt = level if fault == "dt" else 1e-3
+    shield = Shield(robot, control_dt=dt)
+    nominal = JointPD(robot, _past_upper(robot), kp=200.0, kd=20.0)
+    kwargs: dict[str, object] = {}
+    if fault == "mass":
+        kwargs["plant"] = scaled_plant(robot, level)
+    elif fault == "q_noise":
+        kwargs["q_noise"] = level
+    elif fault == "v_noise":
+        kwargs["v_noise"] = level
+    elif fault == "delay":
+        kwargs["delay"] = int(level)
+    traj = simulate(robot, shield.wrap(nominal), robot.neutral(), duration=duration, control_dt=dt, seed=seed,
+                    **kwargs)  # type: ignore[arg-type]  # fmt: skip
+    m = traj.min_margin
+    lim = np.flatnonzero(robot.limited)
+    worst = int(lim[np.argmin(m[lim])])
+    return FaultRun(robot.name, fault, level, float(m[worst]), _speed_ratio(robot, traj), robot.dof_names[worst])
+
+
+def chatter(robot: Robot, *, duration: float = 2.0, settle: float = 1.0) -> tuple[float, str, np.ndarray, np.ndarray]:
+    """Largest per-step ``|Δτ|/effort`` after ``settle`` [s] of a PD holding every joint past its
+    upper limit (``kp`` 200), the joint where it occurs, the times ``(N,)`` and the per-step
+    largest change over the joints ``(N,)``.
+    """
+    shield = Shield(robot)
+    nominal = JointPD(robot, _past_upper(robot), kp=200.0, kd=20.0)
+    traj = simulate(robot, shield.wrap(nominal), robot.neutral(), duration=duration)
+    tau = traj.tau[:-1]
+    d = np.abs(np.diff(tau, axis=0)) / robot.effort_limit
+    t = traj.t[1:-1]
+    late = t >= settle
+    j = int(np.argmax(d[late].max(axis=0)))
+    return float(d[late].max()), robot.dof_names[j], t, d.max(axis=1)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one of the measurements and print a Markdown table; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.faults", description=__doc__.splitlines()[0])
+    parser.add_argument("what", choices=["velocity", "faults", "chatter"])
+    parser.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), help="example robot names")
+    parser.add_argument("--settle", type=float, default=1.0, help="chatter: approach transient to skip [s]")
+    parser.add_argument("--figure", default=None, help="chatter: write a figure of Δτ/effort over time here")
+    args = parser.parse_args(None if argv is None else list(argv))
+    robots = [Robot.load(n) for n in args.robots]
+    if args.what == "velocity":
+        print("| robot | PD peak abs(v)/vmax | PD min margin [rad] | bang-bang + | margin | bang-bang − | margin |")
+        print("|---|---:|---:|---:|---:|---:|---:|")
+        for r in robots:
+            o = velocity_tolerance(r)
+            print(f"| {r.name} | {o['pd speed']:.3f} | {o['pd margin']:.4f} | {o['bangbang+ speed']:.3f} | "
+                  f"{o['bangbang+ margin']:.4f} | {o['bangbang- speed']:.3f} | {o['bangbang- margin']:.4f} |")  # fmt: skip
+    elif args.what == "faults":
+        levels: dict[str, list[float]] = {
+            "none": [0.0],
+            "mass": [0.8, 1.2],
+            "q_noise": [1e-4, 3e-4, 1e-3, 3e-3],
+            "v_noise": [1e-3, 1e-2, 3e-2, 1e-1],
+            "delay": [1, 2, 3],
+            "dt": [2e-3, 4e-3],
+        }
+        print("| robot | fault | level | min margin [rad] | peak abs(v)/vmax | worst joint |")
+        print("|---|---|---:|---:|---:|---|")
+        for r in robots:
+            for fault, lv in levels.items():
+                for level in lv:
+                    f = fault_run(r, fault, level)
+                    print(f"| {r.name} | {fault} | {level:g} | {f.min_margin:.2e} | {f.peak_speed_ratio:.3f} | "
+                          f"{f.worst_joint} |", flush=True)  # fmt: skip
+    else:
+        print(f"| robot | max abs(Δτ)/effort per step after {args.settle:g} s | joint |")
+        print("|---|---:|---|")
+        curves = {}
+        for r in robots:
+            peak, joint, t, d = chatter(r, settle=args.settle)
+            curves[r.name] = (t, d)
+            print(f"| {r.name} | {peak:.4f} | {joint} |", flush=True)
+        if args.figure:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+
+            fig, ax = plt.subplots(figsize=(9, 4.5))
+            for name, (t, d) in curves.items():
+                ax.semilogy(t, np.maximum(d, 1e-6), lw=0.8, label=name)
+            ax.axhline(0.05, color="k", ls="--", lw=1, label="5 % per step")
+            ax.axvline(args.settle, color="grey", ls=":", lw=1)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("max over joints of |Δτ|/effort per 1 ms step")
+            ax.set_title("Shield torque change, PD holding every joint 0.3 rad past its upper limit")
+            ax.legend(fontsize=7, ncol=2)
+            fig.tight_layout()
+            fig.savefig(args.figure, dpi=110)
+            print(f"wrote {args.figure}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

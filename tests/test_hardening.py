@@ -1,0 +1,367 @@
+"""Hardening: bad inputs, never NaN or unbounded, recovery from beyond a limit, faults in the loop."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import jointshield as js
+from jointshield import cli
+from jointshield.bench import faults, recovery, soak
+
+URDF = """<?xml version="1.0"?>
+<robot name="one_joint">
+  <link name="base"/>
+  <link name="arm">
+    <inertial>
+      <origin xyz="0.5 0 0"/>
+      <mass value="1.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+    </inertial>
+  </link>
+  <joint name="shoulder" type="revolute">
+    <parent link="base"/>
+    <child link="arm"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="{lower}" upper="{upper}" effort="10" velocity="2"/>
+  </joint>
+</robot>
+"""
+
+
+def one_joint(tmp_path: Path, lower: float = -1.0, upper: float = 1.0) -> Path:
+    path = tmp_path / "one_joint.urdf"
+    path.write_text(URDF.format(lower=lower, upper=upper))
+    return path
+
+
+@pytest.fixture(scope="module")
+def planar3() -> js.Robot:
+    return js.Robot.from_profile("planar3")
+
+
+@pytest.fixture(scope="module")
+def robots() -> dict[str, js.Robot]:
+    return {name: js.Robot.load(name) for name in ("planar3", "panda", "ur5")}
+
+
+@pytest.fixture(scope="module")
+def shields(robots: dict[str, js.Robot]) -> dict[str, js.Shield]:
+    return {name: js.Shield(r) for name, r in robots.items()}
+
+
+# ---------------------------------------------------------------------- 1. input validation
+def test_zero_width_limits_are_rejected(tmp_path: Path) -> None:
+    with pytest.raises(js.LimitsError, match=r"'shoulder' has zero-width limits \[0.5, 0.5\]; lock it"):
+        js.Robot.from_urdf(one_joint(tmp_path, 0.5, 0.5))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "pattern"),
+    [
+        (
+            {"effort_limit": -5.0},
+            js.ConfigurationError,
+            r"effort_limit must be finite and >= 0; got \{'shoulder': -5.0\}",
+        ),
+        ({"effort_limit": np.nan}, js.ConfigurationError, "effort_limit must be finite and >= 0"),
+        ({"velocity_limit": np.inf}, js.ConfigurationError, "velocity_limit must be finite and >= 0"),
+        ({"effort_limit": "ten"}, js.ConfigurationError, "effort_limit must be a number, a sequence of 1 numbers"),
+        ({"effort_limit": {"shoulder": "x"}}, js.ConfigurationError, r"effort_limit\['shoulder'\] must be a real"),
+        ({"locked_joints": "shoulder"}, js.ConfigurationError, "locked_joints must be a list of joint names"),
+        ({"locked_joints": {"shoulder": np.nan}}, js.ConfigurationError, "locked value of joint 'shoulder' must be"),
+        ({"locked_joints": {"shoulder": 3.0}}, js.LimitsError, r"locked value 3 of joint 'shoulder' is outside"),
+        ({"locked_joints": ["shoulder"]}, js.RobotLoadError, r"locking \['shoulder'\] leaves no movable joint"),
+    ],
+)
+def test_bad_urdf_options(tmp_path: Path, kwargs: dict[str, object], error: type, pattern: str) -> None:
+    with pytest.raises(error, match=pattern):
+        js.Robot.from_urdf(one_joint(tmp_path), **kwargs)  # type: ignore[arg-type]
+
+
+def test_package_dirs_may_be_one_string(tmp_path: Path) -> None:
+    robot = js.Robot.from_urdf(one_joint(tmp_path), str(tmp_path))
+    assert robot.package_dirs == (str(tmp_path),)
+
+
+def test_robot_needs_a_pinocchio_model() -> None:
+    with pytest.raises(js.ConfigurationError, match="model must be a pinocchio.Model; got str"):
+        js.Robot("panda")  # type: ignore[arg-type]
+
+
+def test_random_configuration_margin(planar3: js.Robot) -> None:
+    rng = np.random.default_rng(0)
+    for margin in (-0.1, 0.5, 0.7):
+        with pytest.raises(js.ConfigurationError, match=r"margin must be in \[0, 0.5\)"):
+            planar3.random_configuration(rng, margin=margin)
+
+
+@pytest.mark.parametrize(
+    ("body", "pattern"),
+    [
+        ("urdf = 3\n", "'urdf' must be a string; got 3"),
+        ('example = "panda"\nname = 3\n', "'name' must be a string"),
+        ('example = "panda"\nlocked_joints = 3\n', "'locked_joints' must be an array or a table"),
+        ('example = "panda"\npackage_dirs = 3\n', "'package_dirs' must be an array"),
+        ('example = "panda"\npackage_dirs = [3]\n', "'package_dirs' must be an array of strings"),
+        ('example = "panda"\neffort_limit = "a"\n', "'effort_limit' must be a table or a number or an array"),
+    ],
+)
+def test_bad_profile_values(tmp_path: Path, body: str, pattern: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(body)
+    with pytest.raises(js.RobotLoadError, match=pattern):
+        js.Robot.from_profile(path)
+
+
+def test_bad_profile_limit_value(tmp_path: Path) -> None:
+    path = tmp_path / "neg.toml"
+    path.write_text('example = "panda"\n[effort_limit]\npanda_joint1 = -3\n')
+    with pytest.raises(js.ConfigurationError, match=r"effort_limit must be finite and >= 0; got \{'panda_joint1'"):
+        js.Robot.from_profile(path)
+
+
+def test_so100_lock_failure_is_a_load_error() -> None:
+    # Pinocchio refuses to lock the gripper of this model (a link and a joint share a name).
+    with pytest.raises(js.RobotLoadError, match=r"Pinocchio could not lock \['gripper'\]"):
+        js.Robot.from_example("so100")
+
+
+@pytest.mark.parametrize(
+    ("options", "error", "pattern"),
+    [
+        ({"control_dt": "fast"}, js.ConfigurationError, "control_dt must be a real number; got 'fast'"),
+        ({"duration": None}, js.ConfigurationError, "duration must be a real number"),
+        ({"duration": 1e-5}, js.ConfigurationError, "shorter than one control period"),
+        ({"q_noise": np.nan}, js.ConfigurationError, "q_noise must be a finite standard deviation"),
+        ({"v_noise": np.inf}, js.ConfigurationError, "v_noise must be a finite standard deviation"),
+        ({"v_noise": "a"}, js.ConfigurationError, "v_noise must be a real number"),
+        ({"delay": np.nan}, js.ConfigurationError, "delay must be a whole number"),
+        ({"delay": "1"}, js.ConfigurationError, "delay must be a real number"),
+        ({"substeps": 1.5}, js.ConfigurationError, "substeps must be a whole number"),
+        ({"seed": "a"}, js.ConfigurationError, "seed must be an integer or None"),
+        ({"plant": "panda"}, js.ConfigurationError, "plant must be a jointshield.Robot; got str"),
+    ],
+)
+def test_bad_simulate_option_types(planar3: js.Robot, options: dict[str, object], error: type, pattern: str) -> None:
+    kwargs: dict[str, object] = {"duration": 0.01, **options}
+    with pytest.raises(error, match=pattern):
+        js.simulate(planar3, js.ZeroTorque(planar3), planar3.neutral(), **kwargs)  # type: ignore[arg-type]
+
+
+def test_simulate_rejects_non_robots_and_non_callables(planar3: js.Robot) -> None:
+    with pytest.raises(js.ConfigurationError, match="robot must be a jointshield.Robot; got str"):
+        js.simulate("planar3", js.ZeroTorque(planar3), planar3.neutral(), duration=0.01)  # type: ignore[arg-type]
+    with pytest.raises(js.ConfigurationError, match="controller must be callable"):
+        js.simulate(planar3, 3.0, planar3.neutral(), duration=0.01)  # type: ignore[arg-type]
+
+
+def test_simulate_plant_with_other_joints(planar3: js.Robot) -> None:
+    other = js.Robot.from_example("asr_twodof")
+    with pytest.raises(js.ConfigurationError, match=r"plant must have the same nq and nv as robot; got nq=2"):
+        js.simulate(planar3, js.ZeroTorque(planar3), planar3.neutral(), duration=0.01, plant=other)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3) + 1j, np.array(["0", "0", "0"]), np.array([0.0, None, 0.0], dtype=object)])
+def test_simulate_rejects_non_real_states_and_torques(planar3: js.Robot, bad: np.ndarray) -> None:
+    with pytest.raises(js.InvalidInputError, match="q0 must be a real numeric array; got dtype"):
+        js.simulate(planar3, js.ZeroTorque(planar3), bad, duration=0.01)
+    with pytest.raises(js.InvalidInputError, match="v0 must be a real numeric array"):
+        js.simulate(planar3, js.ZeroTorque(planar3), planar3.neutral(), bad, duration=0.01)
+    with pytest.raises(js.InvalidInputError, match="controller output must be a real numeric array"):
+        js.simulate(planar3, lambda t, q, v: bad, planar3.neutral(), duration=0.01)
+
+
+def test_controllers_validate(planar3: js.Robot) -> None:
+    q = planar3.neutral()
+    with pytest.raises(js.ConfigurationError, match="robot must be a jointshield.Robot"):
+        js.ZeroTorque("planar3")  # type: ignore[arg-type]
+    with pytest.raises(js.ConfigurationError, match="q_target must be finite"):
+        js.JointPD(planar3, np.full(3, np.nan))
+    with pytest.raises(js.ConfigurationError, match="q_target must be real numbers"):
+        js.JointPD(planar3, "abc")
+    with pytest.raises(js.ConfigurationError, match="kp must be real numbers"):
+        js.JointPD(planar3, q, kp="stiff")  # type: ignore[arg-type]
+    with pytest.raises(js.ConfigurationError, match=r"sign must be a scalar or shape \(3,\)"):
+        js.BangBang(planar3, [1.0, -1.0])
+    with pytest.raises(js.ConfigurationError, match=r"sign must be \+1 or -1 per DoF"):
+        js.BangBang(planar3, [1.0, 0.0, np.nan])
+    with pytest.raises(js.ConfigurationError, match="reference must be callable"):
+        js.ComputedTorque(planar3, 3.0)  # type: ignore[arg-type]
+
+
+def test_cli_bad_flags_exit_2(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = str(tmp_path / "t.npz")
+    cases = [
+        (["simulate", "--robot", "planar3", "--duration", "-1", "--output", out], "duration must be a positive"),
+        (["simulate", "--robot", "planar3", "--control-dt", "0", "--output", out], "control_dt must be a positive"),
+        (["simulate", "--robot", "nope", "--output", out], "unknown robot 'nope'"),
+        (["info", str(tmp_path / "absent.urdf")], "URDF file not found"),
+    ]
+    for argv, pattern in cases:
+        assert cli.main(argv) == 2
+        assert pattern in capsys.readouterr().err
+
+
+def test_nothing_passed_in_is_mutated(robots: dict[str, js.Robot], shields: dict[str, js.Shield]) -> None:
+    robot, shield = robots["panda"], shields["panda"]
+    q = robot.neutral()
+    q[robot.q_index[0]] = robot.upper[0] + 0.01  # beyond a limit: the recovery path
+    v = np.linspace(-3.0, 3.0, robot.nv)
+    tau = np.full(robot.nv, 1e4)
+    arm = np.array(robot.model.armature)
+    copies = [x.copy() for x in (q, v, tau)]
+    shield.torque(q, v, tau)
+    shield.acceleration(q, v, tau)
+    shield.torque_dense(q, v, tau)
+    shield.metric(q)
+    shield.energy(q, v)
+    js.simulate(robot, shield.wrap(js.JointPD(robot, q)), q, v, duration=0.005)
+    for x, c in zip((q, v, tau), copies, strict=True):
+        np.testing.assert_array_equal(x, c)
+    np.testing.assert_array_equal(np.array(robot.model.armature), arm)
+
+
+# Input gaps in the shield (shield.py is owned elsewhere): each test fails once the gap is closed.
+@pytest.mark.xfail(strict=True, reason="Shield._vec casts complex q to real, dropping the imaginary part")
+def test_shield_rejects_complex_state(shields: dict[str, js.Shield], robots: dict[str, js.Robot]) -> None:
+    r = robots["planar3"]
+    with pytest.raises(js.InvalidInputError):
+        shields["planar3"].torque(r.neutral() + 1j, np.zeros(3), np.zeros(3))
+
+
+@pytest.mark.xfail(strict=True, reason="Shield._vec parses arrays of numeric strings as numbers")
+def test_shield_rejects_string_arrays(shields: dict[str, js.Shield]) -> None:
+    with pytest.raises(js.InvalidInputError):
+        shields["planar3"].torque(np.array(["0", "0", "0"]), np.zeros(3), np.zeros(3))
+
+
+@pytest.mark.xfail(strict=True, reason="Shield.depth/in_band/barrier_terms do not validate q (NaN out, IndexError)")
+def test_shield_depth_validates(shields: dict[str, js.Shield]) -> None:
+    with pytest.raises(js.InvalidInputError):
+        shields["planar3"].depth(np.full(3, np.nan))
+
+
+@pytest.mark.xfail(strict=True, reason="Shield(control_dt='x') raises a bare TypeError")
+def test_shield_control_dt_type(planar3: js.Robot) -> None:
+    with pytest.raises(js.ConfigurationError):
+        js.Shield(planar3, control_dt="x")  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------- 2. never NaN, never unbounded
+def _state(robot: js.Robot, shield: js.Shield, data: st.DataObject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = robot.neutral()
+    v = np.zeros(robot.nv)
+    for i in np.flatnonzero(robot.limited):
+        lo, up = robot.lower[i], robot.upper[i]
+        kind = data.draw(st.sampled_from(["inside", "band", "hair", "on", "beyond"]))
+        upper = data.draw(st.booleans())
+        lim, sign = (up, 1.0) if upper else (lo, -1.0)
+        if kind == "inside":
+            x = data.draw(st.floats(lo, up))
+        elif kind == "band":
+            x = lim - sign * data.draw(st.floats(0.0, 1.0)) * shield.parameters.band[i]
+        elif kind == "hair":
+            x = lim - sign * data.draw(st.sampled_from([1e-12, 1e-9, 1e-6, 1e-4]))
+        elif kind == "on":
+            x = lim
+        else:
+            x = lim + sign * data.draw(st.floats(1e-9, 0.5))
+        q[robot.q_index[i]] = x
+        v[i] = data.draw(st.floats(-10.0, 10.0)) * robot.velocity_limit[i]
+    scale = data.draw(st.sampled_from([0.0, 1.0, 10.0, 1e3, 1e9]))
+    tau = np.array([data.draw(st.floats(-1.0, 1.0)) for _ in range(robot.nv)]) * scale * robot.effort_limit
+    return q, v, tau
+
+
+@pytest.mark.parametrize("name", ["planar3", "panda", "ur5"])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_torque_finite_and_within_effort(
+    name: str, robots: dict[str, js.Robot], shields: dict[str, js.Shield], data: st.DataObject
+) -> None:
+    robot, shield = robots[name], shields[name]
+    q, v, tau = _state(robot, shield, data)
+    out = shield.torque(q, v, tau)
+    assert out.shape == (robot.nv,)
+    assert np.all(np.isfinite(out))
+    assert np.all(np.abs(out) <= robot.effort_limit * (1 + 1e-12))
+    assert np.all(np.isfinite(shield.acceleration(q, v, tau)))
+
+
+# ---------------------------------------------------------------------- 3. recovery
+@pytest.mark.parametrize(
+    ("name", "joint", "side"),
+    [
+        ("panda", "panda_joint2", "upper"),
+        ("panda", "panda_joint7", "lower"),
+        ("ur5", "elbow_joint", "upper"),
+        ("xarm7", "joint4", "lower"),
+    ],  # fmt: skip
+)
+def test_recovery_from_beyond_a_limit(name: str, joint: str, side: str) -> None:
+    robot = js.Robot.load(name)
+    r = recovery.measure_recovery(robot, joint, side=side, past=0.05, duration=0.4)
+    assert r.finite
+    assert r.time_to_return < 0.1
+    assert r.stayed_inside
+    assert r.peak_effort_ratio <= 1.0 + 1e-12
+
+
+def test_recovery_from_five_percent_of_the_range() -> None:
+    robot = js.Robot.load("panda")
+    r = recovery.measure_recovery(robot, "panda_joint4", past=0.0, share=0.05, duration=0.4)
+    assert r.stayed_inside and r.time_to_return < 0.1 and r.peak_effort_ratio <= 1.0 + 1e-12
+
+
+def test_recovery_rejects_an_unlimited_joint() -> None:
+    robot = js.Robot.load("kinova")
+    free = [n for n, lim in zip(robot.dof_names, robot.limited, strict=True) if not lim][0]
+    with pytest.raises(js.ConfigurationError, match=f"joint '{free}' is not limited; limited joints are"):
+        recovery.measure_recovery(robot, free)
+
+
+def test_outside_raise_names_the_joint(robots: dict[str, js.Robot]) -> None:
+    robot = robots["panda"]
+    shield = js.Shield(robot, outside="raise")
+    q = robot.neutral()
+    q[robot.q_index[3]] = robot.upper[3] + 0.05
+    with pytest.raises(js.OutsideLimitsError, match=r"panda_joint4: q=.* not in") as info:
+        shield.torque(q, np.zeros(robot.nv), np.zeros(robot.nv))
+    assert info.value.joints == ["panda_joint4"]
+
+
+# ---------------------------------------------------------------------- 4./5. velocity limits and faults
+def test_plant_inertias_off_by_20_percent_cross_by_less_than_1e_4_rad() -> None:
+    # Measured on panda: the limits are crossed by 1.6e-5 (×0.8) and 2.9e-5 rad (×1.2); what holds is 1e-4 rad.
+    robot = js.Robot.load("panda")
+    for scale in (0.8, 1.2):
+        run = faults.fault_run(robot, "mass", scale, duration=2.0)
+        assert run.min_margin > -1e-4, run
+
+
+def test_limits_hold_with_sensor_noise_and_250_hz() -> None:
+    robot = js.Robot.load("ur5")
+    for fault, level in (("q_noise", 1e-3), ("v_noise", 1e-2), ("dt", 4e-3), ("delay", 1)):
+        run = faults.fault_run(robot, fault, level, duration=1.0)
+        assert run.min_margin > 0.0, run
+
+
+def test_scaled_plant_scales_masses_and_leaves_the_robot() -> None:
+    robot = js.Robot.load("panda")
+    plant = soak.scaled_plant(robot, 1.2)
+    for i in range(1, robot.model.njoints):
+        assert plant.model.inertias[i].mass == pytest.approx(1.2 * robot.model.inertias[i].mass)
+    assert plant.model is not robot.model
+
+
+# ---------------------------------------------------------------------- 7. soak
+def test_soak_rollout_replays_identically() -> None:
+    a = soak.run_rollout("panda", 3)
+    b = soak.run_rollout("panda", 3)
+    assert a == b
+    assert a.finite
