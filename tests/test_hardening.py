@@ -336,6 +336,23 @@ def test_outside_raise_names_the_joint(robots: dict[str, js.Robot]) -> None:
 
 
 # ---------------------------------------------------------------------- 4./5. velocity limits and faults
+def test_ur5_bang_bang_holds_the_limits_within_1_3_v_max() -> None:
+    # Measured: 1.245 (+) and 1.249 (−) × v_max; the velocity limit itself is not held exactly.
+    robot = js.Robot.load("ur5")
+    shield = js.Shield(robot)
+    for sign in (1.0, -1.0):
+        traj = js.simulate(robot, shield.wrap(js.BangBang(robot, sign)), robot.neutral(), duration=1.5)
+        assert not traj.violated
+        assert np.max(np.abs(traj.v) / robot.velocity_limit) < 1.3
+
+
+@pytest.mark.xfail(strict=True, reason="z1 under bang-bang −: joint5 reaches 17.7 v_max and joint2 crosses by 0.22 rad")
+def test_z1_bang_bang_holds_the_limits() -> None:
+    robot = js.Robot.load("z1")
+    traj = js.simulate(robot, js.Shield(robot).wrap(js.BangBang(robot, -1.0)), robot.neutral(), duration=0.6)
+    assert not traj.violated
+
+
 def test_plant_inertias_off_by_20_percent_cross_by_less_than_1e_4_rad() -> None:
     # Measured on panda: the limits are crossed by 1.6e-5 (×0.8) and 2.9e-5 rad (×1.2); what holds is 1e-4 rad.
     robot = js.Robot.load("panda")

@@ -112,10 +112,17 @@ def fault_run(robot: Robot, fault: str, level: float, *, duration: float = 2.0, 
     return FaultRun(robot.name, fault, level, float(m[worst]), _speed_ratio(robot, traj), robot.dof_names[worst])
 
 
-def chatter(robot: Robot, *, duration: float = 2.0, settle: float = 1.0) -> tuple[float, str, np.ndarray, np.ndarray]:
-    """Largest per-step ``|Δτ|/effort`` after ``settle`` [s] of a PD holding every joint past its
-    upper limit (``kp`` 200), the joint where it occurs, the times ``(N,)`` and the per-step
-    largest change over the joints ``(N,)``.
+def chatter(
+    robot: Robot, *, duration: float = 2.0, settle: float = 1.0
+) -> tuple[float, str, float, str, np.ndarray, np.ndarray]:
+    """Per-step torque change of a PD pushing every joint 0.3 rad past its upper limit (``kp`` 200).
+
+    Returns
+    -------
+    tuple
+        After ``settle`` [s]: the largest ``|Δτ|/effort`` on a joint held at its limit (depth into
+        its band ≥ 0.9) and that joint; the largest over all joints and that joint; the times
+        ``(N,)`` and the per-step largest change over the held joints ``(N,)``.
     """
     shield = Shield(robot)
     nominal = JointPD(robot, _past_upper(robot), kp=200.0, kd=20.0)
@@ -123,9 +130,22 @@ def chatter(robot: Robot, *, duration: float = 2.0, settle: float = 1.0) -> tupl
     tau = traj.tau[:-1]
     d = np.abs(np.diff(tau, axis=0)) / robot.effort_limit
     t = traj.t[1:-1]
+    held = np.zeros_like(d, dtype=bool)
+    lim = np.flatnonzero(robot.limited)
+    for k in range(d.shape[0]):
+        held[k, lim] = shield.depth(traj.q[k + 1]) >= 0.9
     late = t >= settle
-    j = int(np.argmax(d[late].max(axis=0)))
-    return float(d[late].max()), robot.dof_names[j], t, d.max(axis=1)
+    d_held = np.where(held, d, 0.0)
+    j_held = int(np.argmax(d_held[late].max(axis=0)))
+    j_all = int(np.argmax(d[late].max(axis=0)))
+    return (
+        float(d_held[late].max()),
+        robot.dof_names[j_held],
+        float(d[late].max()),
+        robot.dof_names[j_all],
+        t,
+        d_held.max(axis=1),
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -134,6 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("what", choices=["velocity", "faults", "chatter"])
     parser.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), help="example robot names")
     parser.add_argument("--settle", type=float, default=1.0, help="chatter: approach transient to skip [s]")
+    parser.add_argument("--duration", type=float, default=2.0, help="chatter: length of each run [s]")
     parser.add_argument("--figure", default=None, help="chatter: write a figure of Δτ/effort over time here")
     args = parser.parse_args(None if argv is None else list(argv))
     robots = [Robot.load(n) for n in args.robots]
@@ -162,13 +183,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                     print(f"| {r.name} | {fault} | {level:g} | {f.min_margin:.2e} | {f.peak_speed_ratio:.3f} | "
                           f"{f.worst_joint} |", flush=True)  # fmt: skip
     else:
-        print(f"| robot | max abs(Δτ)/effort per step after {args.settle:g} s | joint |")
-        print("|---|---:|---|")
+        print(f"| robot | max abs(Δτ)/effort per step on a joint held at its limit, after {args.settle:g} s | joint "
+              "| max over all joints | joint |")  # fmt: skip
+        print("|---|---:|---|---:|---|")
         curves = {}
         for r in robots:
-            peak, joint, t, d = chatter(r, settle=args.settle)
+            peak, joint, peak_all, joint_all, t, d = chatter(r, duration=args.duration, settle=args.settle)
             curves[r.name] = (t, d)
-            print(f"| {r.name} | {peak:.4f} | {joint} |", flush=True)
+            print(f"| {r.name} | {peak:.4f} | {joint} | {peak_all:.4f} | {joint_all} |", flush=True)
         if args.figure:
             import matplotlib
 
@@ -181,8 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             ax.axhline(0.05, color="k", ls="--", lw=1, label="5 % per step")
             ax.axvline(args.settle, color="grey", ls=":", lw=1)
             ax.set_xlabel("t [s]")
-            ax.set_ylabel("max over joints of |Δτ|/effort per 1 ms step")
-            ax.set_title("Shield torque change, PD holding every joint 0.3 rad past its upper limit")
+            ax.set_ylabel("max |Δτ|/effort per 1 ms step, joints at their limit")
+            ax.set_title("Shield torque change, PD pushing every joint 0.3 rad past its upper limit")
             ax.legend(fontsize=7, ncol=2)
             fig.tight_layout()
             fig.savefig(args.figure, dpi=110)
