@@ -4,7 +4,7 @@ Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 
 replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it).
 
 Each rollout (0.3–1 s) draws from its own seed: a start with every limited joint inside, near
-(in its band), exactly on, or beyond (up to 0.05 rad) a limit, a random speed up to ``v_max`` (toward a near limit, no faster than half
+(in its band), exactly on, or beyond (up to 0.05 rad) a limit, a random speed up to ``v_max`` (toward the nearer limit, no faster than half
 the speed full braking stops in the remaining distance);
 a nominal controller (joint PD with a target up to 0.5 rad past the limits and stiffness up to
 2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort limits switched
@@ -133,9 +133,9 @@ def draw_rollout(robot: str, seed: int) -> Rollout:
 
 
 def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A start the shield can be held to: a joint near or on a limit moves toward it no faster
-    than half the speed from which full braking stops it there; other speeds are up to
-    ``v_max`` either way (a joint beyond a limit may move further out).
+    """A start the shield can be held to: every joint inside its limits moves toward the nearer
+    limit no faster than half the speed from which full braking stops it there (and at most
+    ``v_max``), away from it at up to ``v_max``; a joint beyond a limit may move further out.
     """
     q = r.random_configuration(rng, margin=0.0)
     vmax = np.where(r.velocity_limit > 0, r.velocity_limit, 1.0)
@@ -148,6 +148,11 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
         sign = 1.0 if upper else -1.0
         mode = ro.start_modes[k]
         if mode == "inside":
+            x = q[r.q_index[i]]
+            sign = 1.0 if x > 0.5 * (lo + up) else -1.0
+            d = up - x if sign > 0 else x - lo
+            toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d))
+            v[i] = sign * rng.uniform(-vmax[i], toward_max)
             continue
         if mode == "near":
             d = band[i] * rng.uniform(0.0, 1.0) ** 2  # biased toward a hair from the limit
