@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -323,6 +324,21 @@ def test_recovery_rejects_an_unlimited_joint() -> None:
     free = [n for n, lim in zip(robot.dof_names, robot.limited, strict=True) if not lim][0]
     with pytest.raises(js.ConfigurationError, match=f"joint '{free}' is not limited; limited joints are"):
         recovery.measure_recovery(robot, free)
+
+
+@pytest.mark.xfail(
+    strict=True, reason="recovery allocation saturates every joint: xarm7 joint7 at 8.6 v_max after 1 ms"
+)
+def test_recovery_step_does_not_fling_other_joints() -> None:
+    robot = js.Robot.load("xarm7")
+    shield = js.Shield(robot)
+    i = robot.dof_index("joint2")
+    q = robot.neutral()
+    q[robot.q_index[i]] = robot.lower[i] - 0.05
+    v = np.zeros(robot.nv)
+    tau = shield.torque(q, v, js.GravityCompensation(robot)(0.0, q, v))
+    a = pin.aba(robot.model, robot.model.createData(), q, v, tau)
+    assert np.all(np.abs(a * shield.control_dt) <= robot.velocity_limit)
 
 
 def test_outside_raise_names_the_joint(robots: dict[str, js.Robot]) -> None:

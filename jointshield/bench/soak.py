@@ -4,13 +4,14 @@ Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 
 replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it).
 
 Each rollout (0.3–1 s) draws from its own seed: a start with every limited joint inside, near
-(in its band), exactly on, or beyond (up to 0.05 rad) a limit, a random speed up to ``v_max`` (toward the nearer limit, no faster than half
-the speed full braking stops in the remaining distance);
-a nominal controller (joint PD with a target up to 0.5 rad past the limits and stiffness up to
-2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort limits switched
-every 20–100 ms, gravity compensation); and faults (Gaussian noise on q up to 1e-3 rad and on v up
-to 1e-2 rad/s, one control period of delay, a 250 Hz loop, a plant whose inertias are off by
-±20 %, a disturbance torque of up to 10 % of the effort limits added after the shield).
+(in its band), exactly on, or beyond (up to 0.05 rad) a limit, and a random speed up to
+``v_max`` (toward the nearer limit no faster than half the speed full braking stops in the
+remaining distance); a nominal controller (joint PD with a target up to 0.5 rad past the limits
+and stiffness up to 2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort
+limits switched every 20–100 ms, gravity compensation); and faults (Gaussian noise on q up to
+1e-3 rad and on v up to 1e-2 rad/s, one control period of delay, a 250 Hz loop, a plant whose
+inertias are off by ±20 %, a disturbance torque of up to 10 % of the effort limits added after
+the shield).
 
 A rollout *violates* when a limited joint is outside its limits after every joint has been
 inside (a start beyond a limit is not a violation until the shield has brought it back), or
