@@ -173,7 +173,7 @@ def _per_dof(values: Mapping[str, float] | Sequence[float] | float | None, names
             arr = np.full(len(names), float(arr))
         if arr.shape != (len(names),):
             raise ConfigurationError(f"{what} must be a scalar, a mapping or shape ({len(names)},); got {arr.shape}")
-    given = np.isfinite(arr) | np.isinf(arr) if isinstance(values, Mapping) else np.ones(len(names), dtype=bool)
+    given = np.array([n in values for n in names]) if isinstance(values, Mapping) else np.ones(len(names), dtype=bool)
     bad = [names[i] for i in np.flatnonzero(given & ~(np.isfinite(arr) & (arr >= 0.0)))]
     if bad:
         vals = {names[i]: float(arr[i]) for i in range(len(names)) if names[i] in bad}

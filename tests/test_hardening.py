@@ -71,6 +71,7 @@ def test_zero_width_limits_are_rejected(tmp_path: Path) -> None:
         ),
         ({"effort_limit": np.nan}, js.ConfigurationError, "effort_limit must be finite and >= 0"),
         ({"velocity_limit": np.inf}, js.ConfigurationError, "velocity_limit must be finite and >= 0"),
+        ({"velocity_limit": {"shoulder": np.nan}}, js.ConfigurationError, r"got \{'shoulder': nan\}"),
         ({"effort_limit": "ten"}, js.ConfigurationError, "effort_limit must be a number, a sequence of 1 numbers"),
         ({"effort_limit": {"shoulder": "x"}}, js.ConfigurationError, r"effort_limit\['shoulder'\] must be a real"),
         ({"locked_joints": "shoulder"}, js.ConfigurationError, "locked_joints must be a list of joint names"),
