@@ -155,6 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), help="example robot names")
     parser.add_argument("--settle", type=float, default=1.0, help="chatter: approach transient to skip [s]")
     parser.add_argument("--duration", type=float, default=2.0, help="chatter: length of each run [s]")
+    parser.add_argument("--wide", action="store_true", help="faults: larger noise and finer inertia levels")
     parser.add_argument("--figure", default=None, help="chatter: write a figure of Δτ/effort over time here")
     args = parser.parse_args(None if argv is None else list(argv))
     robots = [Robot.load(n) for n in args.robots]
@@ -174,6 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "delay": [1, 2, 3],
             "dt": [2e-3, 4e-3],
         }
+        if args.wide:
+            levels = {"q_noise": [1e-2, 3e-2], "v_noise": [0.3, 1.0], "mass": [0.9, 0.95, 1.05, 1.1]}
         print("| robot | fault | level | min margin [rad] | peak abs(v)/vmax | worst joint |")
         print("|---|---|---:|---:|---:|---|")
         for r in robots:
