@@ -147,7 +147,9 @@ class Shield:
     clip:
         Saturate the nominal torque and the returned torque at the effort limits (default on).
     govern_velocity:
-        Hold each shielded joint's speed inside its envelope (default on): ``|v| <=
+        Hold each shielded joint's speed inside its envelope (default on; a joint whose
+        velocity limit is zero or missing in the URDF gets no governor: pass
+        ``velocity_limit=`` to :class:`~jointshield.Robot`): ``|v| <=
         velocity_limit`` away from the limits, and toward a limit the velocity limit measured
         in the complete metric, ``v_max sqrt(m/(m + f'²))``, which falls to zero at the limit.
     outside:
@@ -178,6 +180,16 @@ class Shield:
     ) -> None:
         if not isinstance(robot, Robot):
             raise ConfigurationError(f"robot must be a jointshield.Robot, got {type(robot).__name__}")
+        for name, val in (("control_dt", control_dt), ("gain", gain), ("band_factor", band_factor)):
+            if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
+                raise ConfigurationError(f"{name} must be a number; got {val!r}")
+        for name, flag in (("clip", clip), ("govern_velocity", govern_velocity)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise ConfigurationError(f"{name} must be True or False; got {flag!r}")
+        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)):
+            raise ConfigurationError(f"samples must be a whole number; got {samples!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise ConfigurationError(f"seed must be a whole number; got {seed!r}")
         if not np.isfinite(control_dt) or control_dt <= 0.0:
             raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
         if not np.isfinite(gain) or gain <= 0.0:
@@ -302,8 +314,11 @@ class Shield:
 
     # ------------------------------------------------------------------ validation
     def _vec(self, x: ArrayLike, n: int, what: str) -> Array:
+        raw = x if isinstance(x, np.ndarray) else np.asarray(x)
+        if raw.dtype.kind not in "biuf":
+            raise InvalidInputError(f"{what} must be a numeric array of real numbers; got dtype {raw.dtype}")
         try:
-            arr = np.asarray(x, dtype=float)
+            arr = np.asarray(raw, dtype=float)
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(f"{what} must be a numeric array of shape ({n},); got {type(x).__name__}") from exc
         if arr.shape != (n,):
@@ -325,14 +340,14 @@ class Shield:
         r"""Depth :math:`\sigma` into the nearest band per limited DoF, ``(n_limited,)``:
         ``<= 0`` outside the bands, 1 at the limit, ``> 1`` beyond it.
         """
-        qa = np.asarray(q, dtype=float)[self._iq]
+        qa = self._vec(q, self.robot.nq, "q")[self._iq]
         return (np.abs(qa - self._center) - self._inner) / self._band
 
     def barrier_terms(self, q: ArrayLike) -> tuple[Array, Array, Array]:
         r"""Return :math:`(f, f', f'')` of the per-joint maps, each ``(nv,)`` [zeros on DoFs
         that are not shielded]. Depths beyond ``SIGMA_MAX`` are evaluated at ``SIGMA_MAX``.
         """
-        qa = np.asarray(q, dtype=float)[self._iq]
+        qa = self._vec(q, self.robot.nq, "q")[self._iq]
         f, f1, f2 = self._terms(qa, value=True)
         assert f is not None
         return self._scatter(f), self._scatter(f1), self._scatter(f2)

@@ -228,27 +228,23 @@ def test_nothing_passed_in_is_mutated(robots: dict[str, js.Robot], shields: dict
     np.testing.assert_array_equal(np.array(robot.model.armature), arm)
 
 
-# Input gaps in the shield (shield.py is owned elsewhere): each test fails once the gap is closed.
-@pytest.mark.xfail(strict=True, reason="Shield._vec casts complex q to real, dropping the imaginary part")
+# Inputs the shield must refuse.
 def test_shield_rejects_complex_state(shields: dict[str, js.Shield], robots: dict[str, js.Robot]) -> None:
     r = robots["planar3"]
     with pytest.raises(js.InvalidInputError):
         shields["planar3"].torque(r.neutral() + 1j, np.zeros(3), np.zeros(3))
 
 
-@pytest.mark.xfail(strict=True, reason="Shield._vec parses arrays of numeric strings as numbers")
 def test_shield_rejects_string_arrays(shields: dict[str, js.Shield]) -> None:
     with pytest.raises(js.InvalidInputError):
         shields["planar3"].torque(np.array(["0", "0", "0"]), np.zeros(3), np.zeros(3))
 
 
-@pytest.mark.xfail(strict=True, reason="Shield.depth/in_band/barrier_terms do not validate q (NaN out, IndexError)")
 def test_shield_depth_validates(shields: dict[str, js.Shield]) -> None:
     with pytest.raises(js.InvalidInputError):
         shields["planar3"].depth(np.full(3, np.nan))
 
 
-@pytest.mark.xfail(strict=True, reason="Shield(control_dt='x') raises a bare TypeError")
 def test_shield_control_dt_type(planar3: js.Robot) -> None:
     with pytest.raises(js.ConfigurationError):
         js.Shield(planar3, control_dt="x")  # type: ignore[arg-type]
