@@ -6,34 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from urdfs import write_urdf
 
 import jointshield as js
-
-URDF_TEMPLATE = """<?xml version="1.0"?>
-<robot name="one_joint">
-  <link name="base"/>
-  <link name="arm">
-    <inertial>
-      <origin xyz="0.5 0 0"/>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
-    </inertial>
-  </link>
-  <joint name="shoulder" type="{kind}">
-    <parent link="base"/>
-    <child link="arm"/>
-    <axis xyz="0 1 0"/>
-    {limit}
-  </joint>
-</robot>
-"""
-
-
-def write_urdf(tmp_path: Path, kind: str = "revolute", lower: float = -1.0, upper: float = 1.0) -> Path:
-    limit = f'<limit lower="{lower}" upper="{upper}" effort="10" velocity="2"/>'
-    path = tmp_path / "one_joint.urdf"
-    path.write_text(URDF_TEMPLATE.format(kind=kind, limit=limit))
-    return path
 
 
 @pytest.fixture(scope="module")

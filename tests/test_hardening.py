@@ -9,35 +9,15 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from urdfs import write_urdf
 
 import jointshield as js
 from jointshield import cli
 from jointshield.bench import faults, recovery, soak
 
-URDF = """<?xml version="1.0"?>
-<robot name="one_joint">
-  <link name="base"/>
-  <link name="arm">
-    <inertial>
-      <origin xyz="0.5 0 0"/>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
-    </inertial>
-  </link>
-  <joint name="shoulder" type="revolute">
-    <parent link="base"/>
-    <child link="arm"/>
-    <axis xyz="0 1 0"/>
-    <limit lower="{lower}" upper="{upper}" effort="10" velocity="2"/>
-  </joint>
-</robot>
-"""
-
 
 def one_joint(tmp_path: Path, lower: float = -1.0, upper: float = 1.0) -> Path:
-    path = tmp_path / "one_joint.urdf"
-    path.write_text(URDF.format(lower=lower, upper=upper))
-    return path
+    return write_urdf(tmp_path, lower=lower, upper=upper)
 
 
 @pytest.fixture(scope="module")
