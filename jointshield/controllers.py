@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from ._checks import real_array
 from .errors import ConfigurationError
 from .robot import Robot
 
@@ -31,19 +32,11 @@ class Controller(ABC):
         """Return the torque ``(nv,)`` at time ``t`` [s] and state ``(q, v)``."""
 
     def _gains(self, x: ArrayLike, what: str) -> Array:
-        arr = _real(x, what)
+        arr = real_array(x, what, ConfigurationError)
         arr = np.full(self.robot.nv, float(arr)) if arr.ndim == 0 else arr
         if arr.shape != (self.robot.nv,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
             raise ConfigurationError(f"{what} must be >= 0, a scalar or shape ({self.robot.nv},); got {x!r}")
         return arr
-
-
-def _real(x: object, what: str) -> Array:
-    """``x`` as a float array; :class:`ConfigurationError` for strings, complex or object values."""
-    arr = np.asarray(x)
-    if arr.dtype.kind not in "biuf":
-        raise ConfigurationError(f"{what} must be real numbers; got {x!r}")
-    return np.array(arr, dtype=float)
 
 
 class ZeroTorque(Controller):
@@ -79,7 +72,7 @@ class JointPD(Controller):
         self, robot: Robot, q_target: ArrayLike, kp: ArrayLike = 100.0, kd: ArrayLike = 20.0, gravity: bool = True
     ) -> None:
         super().__init__(robot)
-        self.q_target = _real(q_target, "q_target")
+        self.q_target = real_array(q_target, "q_target", ConfigurationError)
         if self.q_target.shape != (robot.nq,):
             raise ConfigurationError(f"q_target must have shape ({robot.nq},); got {self.q_target.shape}")
         if not np.all(np.isfinite(self.q_target)):
@@ -131,7 +124,7 @@ class BangBang(Controller):
 
     def __init__(self, robot: Robot, sign: ArrayLike = 1.0) -> None:
         super().__init__(robot)
-        raw = _real(sign, "sign")
+        raw = real_array(sign, "sign", ConfigurationError)
         if raw.ndim not in (0, 1) or (raw.ndim == 1 and raw.shape != (robot.nv,)):
             raise ConfigurationError(f"sign must be a scalar or shape ({robot.nv},); got shape {raw.shape}")
         if not np.all(np.isfinite(raw)) or np.any(raw == 0.0):

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ._checks import real_number
 from .errors import ConfigurationError, LimitsError, RobotLoadError, UnknownJointError, UnknownRobotError
 
 Array = NDArray[np.float64]
@@ -137,16 +138,6 @@ def _check_urdf(path: Path) -> None:
         raise RobotLoadError(f"malformed URDF {path}: root element is <{root.tag}>, expected <robot>", str(path))
 
 
-def _real(value: object, what: str) -> float:
-    """``value`` as a float, or a :class:`ConfigurationError` naming ``what``."""
-    if isinstance(value, (str, bytes, bool, complex)) or value is None:
-        raise ConfigurationError(f"{what} must be a real number; got {value!r}")
-    try:
-        return float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f"{what} must be a real number; got {value!r}") from exc
-
-
 def _per_dof(values: Mapping[str, float] | Sequence[float] | float | None, names: list[str], what: str) -> Array | None:
     """Per-DoF override ``(nv,)``: NaN where the URDF's value is kept. Values must be finite and >= 0."""
     if values is None:
@@ -156,7 +147,7 @@ def _per_dof(values: Mapping[str, float] | Sequence[float] | float | None, names
         for k, val in values.items():
             if k not in names:
                 raise UnknownJointError(k, names)
-            out[names.index(k)] = _real(val, f"{what}[{k!r}]")
+            out[names.index(k)] = real_number(val, f"{what}[{k!r}]")
         arr = out
     else:
         if isinstance(values, (str, bytes)):
@@ -452,7 +443,7 @@ class Robot:
             bounded = np.isfinite(lo) and np.isfinite(up) and lo < up and abs(up - lo) < 1e30
             if val is None:
                 val = 0.5 * (lo + up) if bounded else 0.0
-            x = _real(val, f"locked value of joint {jname!r}")
+            x = real_number(val, f"locked value of joint {jname!r}")
             if not np.isfinite(x):
                 raise ConfigurationError(f"locked value of joint {jname!r} must be finite; got {x!r}")
             if bounded and not lo <= x <= up:
@@ -496,7 +487,7 @@ class Robot:
         """A configuration ``(nq,)`` drawn uniformly inside the limits, ``margin`` (a share of
         each range) away from them; unlimited revolute DoFs in ``[-π, π]``.
         """
-        m = _real(margin, "margin")
+        m = real_number(margin, "margin")
         if not 0.0 <= m < 0.5:
             raise ConfigurationError(f"margin must be in [0, 0.5) (a share of each range); got {margin!r}")
         q = self.neutral()

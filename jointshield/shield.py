@@ -34,6 +34,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear
 
+from ._checks import real_array, real_number
 from .barriers import Banded, Barrier, band_profile, band_slopes
 from .errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
 from .robot import Robot
@@ -180,9 +181,9 @@ class Shield:
     ) -> None:
         if not isinstance(robot, Robot):
             raise ConfigurationError(f"robot must be a jointshield.Robot, got {type(robot).__name__}")
-        for name, val in (("control_dt", control_dt), ("gain", gain), ("band_factor", band_factor)):
-            if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
-                raise ConfigurationError(f"{name} must be a number; got {val!r}")
+        control_dt = real_number(control_dt, "control_dt")
+        gain = real_number(gain, "gain")
+        band_factor = real_number(band_factor, "band_factor")
         for name, flag in (("clip", clip), ("govern_velocity", govern_velocity)):
             if not isinstance(flag, (bool, np.bool_)):
                 raise ConfigurationError(f"{name} must be True or False; got {flag!r}")
@@ -314,13 +315,7 @@ class Shield:
 
     # ------------------------------------------------------------------ validation
     def _vec(self, x: ArrayLike, n: int, what: str) -> Array:
-        raw = x if isinstance(x, np.ndarray) else np.asarray(x)
-        if raw.dtype.kind not in "biuf":
-            raise InvalidInputError(f"{what} must be a numeric array of real numbers; got dtype {raw.dtype}")
-        try:
-            arr = np.asarray(raw, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InvalidInputError(f"{what} must be a numeric array of shape ({n},); got {type(x).__name__}") from exc
+        arr = real_array(x, what, InvalidInputError)
         if arr.shape != (n,):
             raise InvalidInputError(f"{what} must have shape ({n},); got {arr.shape}")
         if not math.isfinite(float(arr.sum())):

@@ -17,6 +17,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
+from ._checks import real_array, real_number
 from .errors import ConfigurationError, InvalidInputError
 from .robot import Robot
 from .trajectory import Trajectory
@@ -26,28 +27,11 @@ Array = NDArray[np.float64]
 __all__ = ["ContinuousResult", "simulate", "simulate_continuous"]
 
 
-def _real_array(x: object, what: str) -> Array:
-    """A float copy of ``x``; :class:`InvalidInputError` for strings, complex or object arrays."""
-    arr = np.asarray(x)
-    if arr.dtype.kind not in "biuf":
-        raise InvalidInputError(f"{what} must be a real numeric array; got dtype {arr.dtype} ({type(x).__name__})")
-    return np.array(arr, dtype=float)
-
-
-def _number(x: object, what: str) -> float:
-    if isinstance(x, (str, bytes, bool, complex)) or x is None:
-        raise ConfigurationError(f"{what} must be a real number; got {x!r}")
-    try:
-        return float(x)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f"{what} must be a real number; got {x!r}") from exc
-
-
 def _state(robot: Robot, q0: ArrayLike, v0: ArrayLike | None) -> tuple[Array, Array]:
     if not isinstance(robot, Robot):
         raise ConfigurationError(f"robot must be a jointshield.Robot; got {type(robot).__name__}")
-    q = _real_array(q0, "q0")
-    v = np.zeros(robot.nv) if v0 is None else _real_array(v0, "v0")
+    q = real_array(q0, "q0", InvalidInputError)
+    v = np.zeros(robot.nv) if v0 is None else real_array(v0, "v0", InvalidInputError)
     if q.shape != (robot.nq,):
         raise InvalidInputError(f"q0 must have shape ({robot.nq},); got {q.shape}")
     if v.shape != (robot.nv,):
@@ -121,9 +105,9 @@ def simulate(
     q, v = _state(robot, q0, v0)
     if not callable(controller):
         raise ConfigurationError(f"controller must be callable (t, q, v) -> tau; got {type(controller).__name__}")
-    if not (math.isfinite(_number(duration, "duration")) and duration > 0.0):
+    if not (math.isfinite(real_number(duration, "duration")) and duration > 0.0):
         raise ConfigurationError(f"duration must be a positive number of seconds; got {duration!r}")
-    if not (math.isfinite(_number(control_dt, "control_dt")) and control_dt > 0.0):
+    if not (math.isfinite(real_number(control_dt, "control_dt")) and control_dt > 0.0):
         raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
     if duration < control_dt * (1.0 - 1e-9):
         raise ConfigurationError(
@@ -131,12 +115,12 @@ def simulate(
         )
     if integrator not in ("euler", "rk4"):
         raise ConfigurationError(f"integrator must be 'euler' or 'rk4'; got {integrator!r}")
-    dl = _number(delay, "delay")
+    dl = real_number(delay, "delay")
     if not math.isfinite(dl) or dl < 0 or int(dl) != dl:
         raise ConfigurationError(f"delay must be a whole number of control periods >= 0; got {delay!r}")
     delay = int(dl)
     for name, val in (("q_noise", q_noise), ("v_noise", v_noise)):
-        x = _number(val, name)
+        x = real_number(val, name)
         if not (math.isfinite(x) and x >= 0.0):
             raise ConfigurationError(f"{name} must be a finite standard deviation >= 0; got {val!r}")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
@@ -182,7 +166,7 @@ def simulate(
         if q_noise > 0.0 or v_noise > 0.0:
             qm = pin.integrate(model, q, rng.normal(0.0, q_noise, robot.nv)) if q_noise > 0.0 else q
             vm = v + rng.normal(0.0, v_noise, robot.nv) if v_noise > 0.0 else v
-        cmd = _real_array(controller(float(T[k]), qm.copy(), vm.copy()), "controller output")
+        cmd = real_array(controller(float(T[k]), qm.copy(), vm.copy()), "controller output", InvalidInputError)
         if cmd.shape != (robot.nv,):
             raise InvalidInputError(f"controller returned shape {cmd.shape}; expected ({robot.nv},)")
         if not np.all(np.isfinite(cmd)):

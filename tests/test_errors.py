@@ -113,7 +113,7 @@ def test_bad_state_inputs(shield: js.Shield, planar3: js.Robot, what: str, bad: 
         pattern = rf"{what} must have shape \(3,\); got \(4,\)"
     else:
         x = "abc"  # type: ignore[assignment]
-        pattern = rf"{what} must be a numeric array"
+        pattern = rf"{what} must be a real numeric array"
     args[what] = x
     for method in (shield.torque, shield.acceleration, shield.torque_dense):
         with pytest.raises(js.InvalidInputError, match=pattern):

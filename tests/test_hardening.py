@@ -164,9 +164,9 @@ def test_controllers_validate(planar3: js.Robot) -> None:
         js.ZeroTorque("planar3")  # type: ignore[arg-type]
     with pytest.raises(js.ConfigurationError, match="q_target must be finite"):
         js.JointPD(planar3, np.full(3, np.nan))
-    with pytest.raises(js.ConfigurationError, match="q_target must be real numbers"):
+    with pytest.raises(js.ConfigurationError, match="q_target must be a real numeric array"):
         js.JointPD(planar3, "abc")
-    with pytest.raises(js.ConfigurationError, match="kp must be real numbers"):
+    with pytest.raises(js.ConfigurationError, match="kp must be a real numeric array"):
         js.JointPD(planar3, q, kp="stiff")  # type: ignore[arg-type]
     with pytest.raises(js.ConfigurationError, match=r"sign must be a scalar or shape \(3,\)"):
         js.BangBang(planar3, [1.0, -1.0])
