@@ -9,12 +9,19 @@ closed loop is the robot with the complete metric :math:`\tilde M = M + J^\top J
     \qquad
     \tau = \tau_{in} - J^\top (J \ddot q + \dot J \dot q),
 
-where :math:`\tau_{in}` is the nominal torque (saturated at the effort limits) plus the
-dissipative forces of Proposition (pr:diss): damping inside the barrier bands and, when a
-joint would exceed its speed envelope at the next control step, a speed governor. Both are zero
-away from the limits and below the velocity limits, where :math:`\tau = \tau_{nom}` exactly.
-When the result exceeds an effort limit, the nominal input is blended toward gravity
-compensation and what still does not fit is allocated by bounded least squares.
+where :math:`\tau_{in}` is the nominal torque (saturated at the effort limits) minus the
+damping of Proposition (pr:diss) inside the barrier bands. Away from the limits and below the
+velocity limits the damping is zero and :math:`\tau = \tau_{nom}` exactly.
+
+The control loop holds each torque for one period :math:`\Delta t`, and the effort is bounded,
+which the continuous-time argument does not see. So the torque of the complete system is sent
+unchanged only when it is within the effort limits and the next velocity,
+:math:`v + \ddot q\,\Delta t`, is inside the speed envelope (the velocity limit measured in
+the complete metric, which falls to zero at a limit, and at most half the remaining distance
+per period). Otherwise the torque is the nearest one, in effort-normalised units, that keeps the
+effort limits and the envelope: a small quadratic program solved with DAQP, with the
+envelope as soft constraints (position rows weighted far above velocity rows), so it always
+has a solution.
 
 Because :math:`J^\top J = \operatorname{diag}(f'^2)` is a configuration-dependent joint
 armature, the fast path is one :func:`pinocchio.aba` with ``model.armature`` raised by
@@ -29,10 +36,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
+import daqp
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import lsq_linear
 
 from ._checks import real_array, real_number
 from .barriers import Banded, Barrier, band_profile, band_slopes
@@ -46,9 +53,16 @@ __all__ = ["Controller", "Shield", "ShieldedController", "ShieldParameters"]
 
 #: Depth into a band (σ) past which the barrier is frozen and the recovery force acts.
 SIGMA_MAX = 1.0 - 1e-3
+#: Share of a speed's excess over its envelope that is kept at the next step (the rest is removed).
 GOVERNOR_DECAY = 0.5
 DAMPING_RATE = 3.0
-ALLOCATION_WEIGHT = 30.0
+#: Penalties of the envelope's soft constraints, per unit of the velocity limit, against a torque
+#: change of one effort limit (cost 1).
+POSITION_WEIGHT = 1e6
+VELOCITY_WEIGHT = 1e4
+#: Default margin [rad] the shield keeps from each URDF limit (at most ``MARGIN_SHARE`` of the range).
+MARGIN = 0.01
+MARGIN_SHARE = 0.02
 
 
 @dataclass(frozen=True)
@@ -71,7 +85,9 @@ class ShieldParameters:
     band:
         Width of each barrier band [rad].
     damping:
-        Largest damping inside the band [N·m·s/rad].
+        Largest damping rate inside the band [1/s].
+    margin:
+        Distance kept from each URDF limit [rad].
     """
 
     inertia_max: Array
@@ -80,37 +96,21 @@ class ShieldParameters:
     braking_distance: Array
     band: Array
     damping: Array
+    margin: Array
 
 
-_Caps = tuple[Array, Array, Array, Array]
-_Context = tuple[Array, Array, Array, "Array | None", "Array | None", bool]
+_Context = tuple[Array, "Array | None", "Array | None"]
+_Rows = tuple[Array, Array, Array, Array, Array]
 _Solver = Callable[[Array, Array, Array, _Context], tuple[Array, Array]]
 
 
-def _largest_fraction(base: Array, full: Array, limit: Array) -> float:
-    """Largest λ in [0, 1] with |base + λ (full − base)| <= limit on every DoF where
-    |base| <= limit (DoFs already over the limit at λ = 0 do not constrain λ).
+def _decayed(bound: Array, v: Array, upper: bool) -> Array:
+    """Next-step bound on a speed: ``bound``, or for a speed already beyond it, the speed with
+    ``1 − GOVERNOR_DECAY`` of its excess removed (not stopped in one step).
     """
-    lam = 1.0
-    d = full - base
-    for i in np.flatnonzero(np.abs(full) > limit):
-        if abs(base[i]) > limit[i] or d[i] == 0.0:
-            continue
-        bound = (np.sign(d[i]) * limit[i] - base[i]) / d[i]
-        lam = min(lam, max(0.0, float(bound)))
-    return lam
-
-
-def _governed_target(v: Array, vn: Array, caps: _Caps) -> Array:
-    """Next-step velocity the governor allows: the predicted ``vn`` inside the envelope
-    ``[lo, hi]``; a speed already outside it loses ``1 − GOVERNOR_DECAY`` of its excess per
-    control period, whatever pushes it, instead of being stopped in one step. The hard caps
-    are never exceeded (at most half the remaining distance to a limit per period).
-    """
-    lo, hi, lo_hard, hi_hard = caps
-    hi_n = np.minimum(hi + GOVERNOR_DECAY * np.maximum(v - hi, 0.0), hi_hard)
-    lo_n = np.maximum(lo + GOVERNOR_DECAY * np.minimum(v - lo, 0.0), lo_hard)
-    return np.minimum(np.maximum(vn, lo_n), hi_n)
+    if upper:
+        return bound + GOVERNOR_DECAY * np.maximum(v - bound, 0.0)
+    return bound + GOVERNOR_DECAY * np.minimum(v - bound, 0.0)
 
 
 def _smoothstep(x: Array) -> Array:
@@ -135,28 +135,37 @@ class Shield:
         ``band_factor · v_max²/(2 a_brake) + 4 v_max · control_dt``, at least 2 % and at most
         45 % of the range.
     band_factor:
-        Safety factor on the braking distance in the default band (default 2; the band's
-        envelope needs at least 16/9, see :func:`~jointshield.barriers.band_envelope`).
+        Safety factor on the braking distance in the default band (default 3; the band's
+        envelope needs at least 16/9, see :func:`~jointshield.barriers.band_envelope`; the rest
+        is room for a plant heavier than the model, or less effort than the URDF states).
     gain:
         :math:`\kappa`, the barrier's strength: :math:`f'^2 = \kappa^2 M_{ii,max} P'(\sigma)^2`
         (default 1).
     damping:
-        Damping inside the bands [N·m·s/rad], scalar or ``(nv,)``; it ramps smoothly from 0 at
-        the band edge to this value. Default ``M_ii,max v_max / band``; 0 disables it.
+        Damping rate inside the bands [1/s], scalar or ``(nv,)``: the force is
+        ``rate · (M_ii,max + f'²) · v``, the rate ramping smoothly from 0 at the band edge to
+        this value. Default ``3 v_max / band``; 0 disables it.
     control_dt:
         The control period [s] the shield runs at (sizes the default band and the governor).
     clip:
         Saturate the nominal torque and the returned torque at the effort limits (default on).
     govern_velocity:
-        Hold each shielded joint's speed inside its envelope (default on; a joint whose
-        velocity limit is zero or missing in the URDF gets no governor: pass
-        ``velocity_limit=`` to :class:`~jointshield.Robot`): ``|v| <=
-        velocity_limit`` away from the limits, and toward a limit the velocity limit measured
-        in the complete metric, ``v_max sqrt(m/(m + f'²))``, which falls to zero at the limit.
+        Keep every speed inside its envelope at the next control step (default on): ``|v| <=
+        velocity_limit`` on every DoF with a velocity limit (a zero or missing one in the URDF
+        means none: pass ``velocity_limit=`` to :class:`~jointshield.Robot`), and toward a limit
+        the velocity limit measured in the complete metric, ``v_max sqrt(m/(m + f'²))``, which
+        falls to zero at the limit, and at most half the remaining distance per period. Off: the
+        torque of the complete system, saturated, and the recovery only.
     outside:
-        What to do when a shielded joint is at or beyond a limit: ``"recover"`` (default)
-        drives it back inside with a bounded torque; ``"raise"`` raises
-        :class:`~jointshield.errors.OutsideLimitsError`.
+        What to do when a shielded joint is beyond its shielded range (inside ``margin`` of a
+        limit, or past it): ``"recover"`` (default) drives it back inside with a bounded torque
+        and speed; ``"raise"`` raises :class:`~jointshield.errors.OutsideLimitsError` once it is
+        past the URDF limit (inside the margin it recovers).
+    margin:
+        Distance [rad] kept from each URDF limit, scalar or ``(nv,)``: the shield holds the
+        joint in ``[lower + margin, upper − margin]``, so sensor noise, model error and delay
+        smaller than the margin do not reach the URDF limit. Default ``min(0.01 rad, 2 % of the
+        range)``; at most a quarter of the range.
     samples:
         Number of random configurations used to bound inertia and gravity.
     seed:
@@ -169,13 +178,14 @@ class Shield:
         *,
         barrier: Barrier | None = None,
         band: ArrayLike | None = None,
-        band_factor: float = 2.0,
+        band_factor: float = 3.0,
         gain: float = 1.0,
         damping: ArrayLike | None = None,
         control_dt: float = 1e-3,
         clip: bool = True,
         govern_velocity: bool = True,
         outside: Literal["recover", "raise"] = "recover",
+        margin: ArrayLike | None = None,
         samples: int = 256,
         seed: int = 0,
     ) -> None:
@@ -225,10 +235,20 @@ class Shield:
             raise LimitsError(f"effort limit missing (zero) for shielded joints {names}; pass effort_limit= to Robot")
         self._iv = lim
         self._iq = robot.q_index[lim]
-        self._lo = np.array(robot.lower[lim])
-        self._up = np.array(robot.upper[lim])
+        full = np.array(robot.upper[lim] - robot.lower[lim])
+        mg = np.minimum(MARGIN, MARGIN_SHARE * full) if margin is None else self._per_limited(margin, "margin")
+        if np.any(mg < 0.0) or np.any(mg > 0.25 * full):
+            raise ConfigurationError(
+                f"margin must be in [0, a quarter of the joint range]; got {mg.tolist()} for ranges {full.tolist()}"
+            )
+        self._margin = mg
+        self._lo = np.array(robot.lower[lim]) + mg
+        self._up = np.array(robot.upper[lim]) - mg
         rng = np.random.default_rng(seed)
-        m_max, g_max, a_bound, a_brake = self._bounds(rng, samples)
+        m_all, g_all, a_bound = self._bounds(rng, samples)
+        m_max, g_max = m_all[lim], g_all[lim]
+        # the braking deceleration (τ_max − g_max)/M_ii,max, at least 5 % of τ_max/M_ii,max
+        a_brake = np.maximum(self._effort[lim] - g_max, 0.05 * self._effort[lim]) / m_max
         vmax = self._vmax[lim]
         vmax = np.where((vmax > 0.0) & np.isfinite(vmax), vmax, np.inf)
         rng_w = self._up - self._lo
@@ -257,8 +277,6 @@ class Shield:
         # f = k φ(s): with ds/dq = 1/halfrange, f' = k φ'(s)/halfrange = κ √m φ'(s)
         self._k = self.gain * np.sqrt(m_max) * self._halfrange
         self._sqrt_m = self.gain * np.sqrt(m_max)
-        self._vcap = vmax
-        self._g_max = g_max
         self.parameters = ShieldParameters(
             inertia_max=self._scatter(m_max),
             gravity_max=self._scatter(g_max),
@@ -266,11 +284,19 @@ class Shield:
             braking_distance=self._scatter(np.where(np.isfinite(d_brake), d_brake, 0.0)),
             band=self._scatter(b),
             damping=self._scatter(d),
+            margin=self._scatter(mg),
         )
         self._tmp_arm = self._armature0.copy()
         self._neg_effort = -self._effort
         self._a_bound = a_bound
+        self._vref = vref
         self._v_recover = np.where(np.isfinite(vmax), 0.25 * vmax, np.sqrt(a_brake * b))
+        vall = np.where((self._vmax > 0.0) & np.isfinite(self._vmax), self._vmax, np.inf)
+        self._vcap_all = vall
+        self._vrows = np.flatnonzero(np.isfinite(vall))
+        # the torque scale of the filter: the effort limit
+        eff_ok = (self._effort > 0.0) & np.isfinite(self._effort)
+        self._tau_scale = np.where(eff_ok, self._effort, 1.0)
 
     # ------------------------------------------------------------------ setup helpers
     def _scatter(self, x: Array) -> Array:
@@ -289,14 +315,13 @@ class Shield:
             raise ConfigurationError(f"{what} must be finite; got {arr.tolist()}")
         return np.array(arr[self._iv])
 
-    def _bounds(self, rng: np.random.Generator, samples: int) -> tuple[Array, Array, Array, Array]:
-        """Over sampled configurations: the largest M_ii, the largest |g_i|, a bound on |q̈_i|
-        under any torque within the effort limits (×1.5 for the velocity terms), and the
-        braking deceleration ``(τ_max − g_max)/M_ii,max`` (at least 5 % of ``τ_max/M_ii,max``).
+    def _bounds(self, rng: np.random.Generator, samples: int) -> tuple[Array, Array, Array]:
+        """Over sampled configurations, per DoF ``(nv,)``: the largest M_ii, the largest |g_i|,
+        and a bound on |q̈_i| under any torque within the effort limits (×1.5 for the velocity
+        terms).
         """
-        n = self._iv.size
-        iv = self._iv
-        m_max, g_max, a_max = np.zeros(n), np.zeros(n), np.zeros(n)
+        nv = self.robot.nv
+        m_max, g_max, a_max = np.zeros(nv), np.zeros(nv), np.zeros(nv)
         model, data = self._model, self._data
         eff = self._effort
         for k in range(samples):
@@ -305,13 +330,10 @@ class Shield:
             g = np.array(pin.computeGeneralizedGravity(model, data, q))
             minv = pin.computeMinverse(model, data, q)
             minv = np.triu(minv) + np.triu(minv, 1).T
-            m_max = np.maximum(m_max, np.diag(data.M)[iv])
-            g_max = np.maximum(g_max, np.abs(g[iv]))
-            a_max = np.maximum(a_max, (np.abs(minv) @ (eff + np.abs(g)))[iv])
-        m_max = np.maximum(m_max, 1e-9)
-        budget = eff[iv]
-        a_brake = np.maximum(budget - g_max, 0.05 * budget) / m_max
-        return m_max, g_max, 1.5 * a_max, a_brake
+            m_max = np.maximum(m_max, np.diag(data.M))
+            g_max = np.maximum(g_max, np.abs(g))
+            a_max = np.maximum(a_max, np.abs(minv) @ (eff + np.abs(g)))
+        return np.maximum(m_max, 1e-9), g_max, 1.5 * a_max
 
     # ------------------------------------------------------------------ validation
     def _vec(self, x: ArrayLike, n: int, what: str) -> Array:
@@ -375,58 +397,99 @@ class Shield:
             tau_in[self._iv] -= self._damp * _smoothstep(sig) * (self._m_ref + f1 * f1) * vl
         return tau_in
 
-    def _caps(self, ql: Array, sig: Array, f1: Array | None) -> _Caps:
-        """Speed envelope per limited DoF [rad/s], ``(lo, hi, lo_hard, hi_hard)``: the velocity
-        limit measured in the complete metric, ``v_max sqrt(m/(m + f'²))`` toward the near
-        limit, a negative (recovering) cap past the frozen depth, and hard caps of half the
-        remaining distance to the limit per control period.
+    def _envelope(self, ql: Array, vl: Array, sig: Array, f1: Array | None) -> tuple[Array, Array]:
+        r"""Bounds ``(lo, hi)`` on the next-step speed of each limited DoF [rad/s] from the
+        position limits (``∓inf`` where none applies): toward the near limit, the reference
+        speed measured in the complete metric, :math:`v_{ref}\sqrt{m/(m + f'^2)}`, at most half
+        the remaining distance per control period; a negative (recovering) speed past the frozen
+        depth. A speed already beyond the envelope keeps ``GOVERNOR_DECAY`` of its excess, never
+        more than the half-distance cap. Without ``govern_velocity``, only the recovery bound.
         """
-        vmax = self._vcap
+        n = ql.size
+        lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
         if f1 is None:
-            return -vmax, vmax, -np.inf * vmax, np.inf * vmax
-        toward = vmax * np.sqrt(self._m_ref / (self._m_ref + f1 * f1))
+            return lo, hi
+        toward = self._vref * np.sqrt(self._m_ref / (self._m_ref + f1 * f1))
         out = sig >= SIGMA_MAX
+        hard = 0.5 * np.maximum(1.0 - sig, 0.0) * self._band / self.control_dt
         if out.any():
-            if self.outside == "raise" and (sig >= 1.0).any():
-                j = np.flatnonzero(sig >= 1.0)
-                raise OutsideLimitsError(
-                    [self.robot.dof_names[self._iv[i]] for i in j],
-                    ql[j].tolist(),
-                    self._lo[j].tolist(),
-                    self._up[j].tolist(),
-                )
             excess = (sig - SIGMA_MAX) * self._band
             rec = np.minimum(self._v_recover, excess * self._v_recover / (0.1 * self._band))
             toward = np.where(out, -rec, toward)
-        hard = np.where(out, toward, 0.5 * np.maximum(1.0 - sig, 0.0) * self._band / self.control_dt)
+            hard = np.where(out, np.inf, hard)
         upper_side = ql > self._center
-        hi = np.where(upper_side, toward, vmax)
-        lo = np.where(upper_side, -vmax, -toward)
-        hi_hard = np.where(upper_side, hard, np.inf)
-        lo_hard = np.where(upper_side, -np.inf, -hard)
-        return lo, hi, lo_hard, hi_hard
+        speed_out = np.where(upper_side, vl, -vl)  # speed toward the near limit
+        bound = np.minimum(_decayed(toward, speed_out, upper=True), hard)
+        if not self.govern_velocity:  # only the recovery of a joint past the frozen depth
+            bound = np.where(out, bound, np.inf)
+        elif self._banded:
+            bound = np.where(sig > 0.0, bound, np.inf)
+        hi = np.where(upper_side, bound, np.inf)
+        lo = np.where(upper_side, -np.inf, -bound)
+        return lo, hi
 
-    def _govern(self, q: Array, v: Array, a: Array, caps: _Caps) -> tuple[Array, Array] | None:
-        """Predictive speed governor: the force on the governed DoFs that puts
-        ``v + a·dt`` back inside the envelope ``caps`` at the next control step.
-        Returns ``(force on limited DoFs, acceleration change (nv,))`` or ``None``.
+    def _rows(self, v: Array, sig: Array, ctx: _Context) -> _Rows:
+        """The envelope as rows on the next-step speeds: ``(dof, lo, hi, weight, unit)``,
+        position rows on the limited DoFs first, then velocity-limit rows on every DoF with a
+        velocity limit. ``unit`` is the speed [rad/s] a row's slack is measured in: the
+        velocity limit (the envelope's reference speed on a joint without one), so an overspeed
+        costs the same share of the limit on a light wrist as on a heavy shoulder.
         """
-        iv = self._iv
-        vn = v[iv] + a[iv] * self.control_dt
-        target = _governed_target(v[iv], vn, caps)
-        gov = target != vn
-        if not gov.any():
-            return None
-        g = np.flatnonzero(gov)
-        model, data = self._model, self._data
-        minv = pin.computeMinverse(model, data, q)
-        minv = np.triu(minv) + np.triu(minv, 1).T
-        cols = iv[g]
-        da = (target[g] - vn[g]) / self.control_dt
-        force_g = np.linalg.solve(minv[np.ix_(cols, cols)], da)
-        force = np.zeros(iv.size)
-        force[g] = force_g
-        return force, minv[:, cols] @ force_g
+        ql, f1, _ = ctx
+        lo_p, hi_p = self._envelope(ql, v[self._iv], sig, f1)
+        keep = np.isfinite(lo_p) | np.isfinite(hi_p)
+        dofs, los, his = [self._iv[keep]], [lo_p[keep]], [hi_p[keep]]
+        ws, units = [np.full(int(keep.sum()), POSITION_WEIGHT)], [self._vref[keep]]
+        if self.govern_velocity and self._vrows.size:
+            vr = self._vrows
+            cap = self._vcap_all[vr]
+            dofs.append(vr)
+            los.append(_decayed(-cap, v[vr], upper=False))
+            his.append(_decayed(cap, v[vr], upper=True))
+            ws.append(np.full(vr.size, VELOCITY_WEIGHT))
+            units.append(cap)
+        return (
+            np.concatenate(dofs),
+            np.concatenate(los),
+            np.concatenate(his),
+            np.concatenate(ws),
+            np.concatenate(units),
+        )
+
+    def _filter(self, v: Array, tau: Array, a: Array, rows: _Rows, minv: Array) -> tuple[Array, Array]:
+        r"""The torque nearest to ``tau`` saturated at the effort limits (in units of the effort
+        limits) within those limits whose next-step speeds stay inside the envelope ``rows``,
+        each row a soft constraint with its weight. Returns ``(tau, a)``, ``a`` changed by
+        :math:`M^{-1}\Delta\tau`.
+
+        Variables: the torque change per effort limit :math:`\xi` and one slack per row, in
+        the row's speed unit (see :meth:`_rows`), so the problem is well scaled on every robot.
+        """
+        dof, lo, hi, w, unit = rows
+        n, r = self.robot.nv, dof.size
+        scale = self._tau_scale
+        tau0 = self._saturate(tau.copy())
+        a0 = a + minv @ (tau0 - tau)
+        vn = v[dof] + a0[dof] * self.control_dt
+        A = np.zeros((r, n + r))
+        A[:, :n] = (self.control_dt / unit)[:, None] * minv[dof] * scale
+        A[:, n:] = -np.eye(r)
+        H = np.ones(n + r)
+        H[n:] = w
+        if self.clip:
+            bu_x = (self._effort - tau0) / scale
+            bl_x = (self._neg_effort - tau0) / scale
+        else:
+            bu_x, bl_x = np.full(n, np.inf), np.full(n, -np.inf)
+        bu = np.concatenate([bu_x, (hi - vn) / unit])
+        bl = np.concatenate([bl_x, (lo - vn) / unit])
+        x, _, flag, _ = daqp.solve(
+            np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
+        )
+        if flag != 1 or not np.all(np.isfinite(x)):
+            return tau0, a0
+        dtau = scale * np.asarray(x[:n], dtype=float)
+        return tau0 + dtau, a0 + minv @ dtau
 
     # ------------------------------------------------------------------ public API
     def acceleration(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
@@ -437,22 +500,23 @@ class Shield:
         r"""The torque to send to the robot for one control step, ``(nv,)`` [N·m].
 
         Equals ``tau_nominal`` exactly wherever every shielded joint is outside its band and
-        its speed stays below its velocity limit over the next control period (and
+        every speed stays below its velocity limit over the next control period (and
         ``tau_nominal`` is within the effort limits).
         """
         qa, va, ta = self._check(q, v, tau_nominal)
         assert ta is not None
-        iv = self._iv
         ql = qa[self._iq]
         sig = (np.abs(ql - self._center) - self._inner) / self._band
         if self._banded and sig.max() <= 0.0:
-            vl = va[iv]
             tau_c = np.minimum(np.maximum(ta, self._neg_effort), self._effort) if self.clip else ta.copy()
-            if not (self.govern_velocity and (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()):
+            vr = self._vrows
+            if not self.govern_velocity or not vr.size:
                 return tau_c
-            # cheap prediction: one forward-dynamics call; govern only if a speed limit is exceeded
+            if not (np.abs(va[vr]) + self._a_bound[vr] * self.control_dt > self._vcap_all[vr]).any():
+                return tau_c
+            # cheap prediction: one forward-dynamics call; filter only if a speed limit is exceeded
             a = pin.aba(self._model, self._data, qa, va, tau_c)
-            if (np.abs(vl + a[iv] * self.control_dt) <= self._vcap).all():
+            if (np.abs(va[vr] + a[vr] * self.control_dt) <= self._vcap_all[vr]).all():
                 return tau_c
         return self._shielded(qa, va, ta, self._solve_fast)[0]
 
@@ -468,13 +532,9 @@ class Shield:
         return self._shielded(*self._check(q, v, tau_nominal), self._solve_dense)[1]
 
     def _shielded(self, q: Array, v: Array, tau: Array | None, solve: _Solver) -> tuple[Array, Array]:
-        """The whole step: input forces, the complete closed loop with the speed governor,
-        and the effort budget. Returns ``(tau, a)``.
-
-        Effort budget: when the torque would exceed an effort limit, the nominal input is
-        blended toward gravity compensation, ``g + λ (τ_nom − g)``, with the largest
-        ``λ ∈ [0, 1]`` that fits, so the barrier's braking gets the effort first; what still
-        exceeds is allocated by :meth:`_allocate` (bounded least squares).
+        """The whole step: input forces, the complete closed loop, and, when its torque exceeds
+        an effort limit or its next-step speeds leave the envelope, :meth:`_filter`.
+        Returns ``(tau, a)``.
         """
         assert tau is not None
         iv = self._iv
@@ -485,51 +545,43 @@ class Shield:
         f1 = f2 = None
         if active:
             f1, f2 = self._terms(ql)[1:]
-        near = active or (np.abs(vl) + self._a_bound * self.control_dt > self._vcap).any()
-        governed = bool((self.govern_velocity and near) or (active and (sig >= SIGMA_MAX).any()))
-        ctx = (ql, vl, sig, f1, f2, governed)
+        if self.outside == "raise" and (sig >= 1.0 + self._margin / self._band).any():
+            j = np.flatnonzero(sig >= 1.0 + self._margin / self._band)
+            raise OutsideLimitsError(
+                [self.robot.dof_names[iv[i]] for i in j],
+                ql[j].tolist(),
+                self.robot.lower[iv[j]].tolist(),
+                self.robot.upper[iv[j]].tolist(),
+            )
+        ctx = (ql, f1, f2)
         tau_in = self._input(tau, vl, sig, ql, f1)
-        tau_out, a = solve(q, v, tau_in.copy(), ctx)
-        if self.clip and (np.abs(tau_out) > self._effort).any():
-            g = np.array(pin.computeGeneralizedGravity(self._model, self._data, q))
-            tau_in_g = self._input(g, vl, sig, ql, f1)
-            tau_g, _ = solve(q, v, tau_in_g.copy(), ctx)
-            lam = _largest_fraction(tau_g, tau_out, self._effort)
-            if lam < 1.0:
-                tau_out, a = solve(q, v, tau_in_g + lam * (tau_in - tau_in_g), ctx)
-            if (np.abs(tau_out) > self._effort).any():
-                tau_out, a = self._allocate(q, v, tau_out, a, sig, vl)
+        tau_out, a = solve(q, v, tau_in, ctx)
+        rows = self._rows(v, sig, ctx)
+        dof, lo, hi = rows[:3]
+        vn = v[dof] + a[dof] * self.control_dt
+        over = self.clip and bool((np.abs(tau_out) > self._effort).any())
+        if over or bool(((vn > hi) | (vn < lo)).any()):
+            tau_out, a = self._filter(v, tau_out, a, rows, self._minv(q, solve))
         return self._saturate(tau_out), a
 
-    def _allocate(self, q: Array, v: Array, tau: Array, a: Array, sig: Array, vl: Array) -> tuple[Array, Array]:
-        """Torques within the effort limits whose acceleration on the robot is closest to that
-        of ``tau``, weighting a joint near its velocity limit ``ALLOCATION_WEIGHT`` times more
-        and a joint inside a band up to ``ALLOCATION_WEIGHT²`` times more, growing with its depth (bounded least squares; only when ``tau`` exceeds an
-        effort limit). Returns ``(tau, a)`` with ``a`` corrected by the same change.
+    def _minv(self, q: Array, solve: _Solver) -> Array:
+        r""":math:`M(q)^{-1}` of the robot: Pinocchio's :func:`~pinocchio.computeMinverse` on
+        the fast path, a dense inverse of :func:`~pinocchio.crba` on the reference path.
         """
+        if solve == self._solve_dense:
+            pin.crba(self._model, self._data, q)
+            M = np.triu(self._data.M) + np.triu(self._data.M, 1).T
+            return np.linalg.inv(M)
         minv = pin.computeMinverse(self._model, self._data, q)
-        minv = np.triu(minv) + np.triu(minv, 1).T
-        w = np.ones(self.robot.nv)
-        depth = np.clip(sig, 0.0, 1.0)
-        w[self._iv] += ALLOCATION_WEIGHT * (np.abs(vl) > 0.9 * self._vcap) + ALLOCATION_WEIGHT**2 * depth * depth
-        A = w[:, None] * minv
-        res = lsq_linear(A, A @ tau, bounds=(self._neg_effort, self._effort), method="bvls")
-        tau_new = np.minimum(np.maximum(np.asarray(res.x, dtype=float), self._neg_effort), self._effort)
-        return tau_new, a + minv @ (tau_new - tau)
+        return np.triu(minv) + np.triu(minv, 1).T
 
     def _solve_fast(self, q: Array, v: Array, tau_in: Array, ctx: _Context) -> tuple[Array, Array]:
-        ql, vl, sig, f1, f2, governed = ctx
+        ql, f1, f2 = ctx
         iv = self._iv
         model = self._model
         if f1 is None or f2 is None:
-            a = np.array(pin.aba(model, self._data, q, v, tau_in))
-            if governed:
-                gov = self._govern(q, v, a, self._caps(ql, sig, None))
-                if gov is not None:
-                    tau_in[iv] += gov[0]
-                    a += gov[1]
-            return tau_in, a
-        vv = vl * vl
+            return tau_in, np.array(pin.aba(model, self._data, q, v, tau_in))
+        vv = v[iv] * v[iv]
         rhs = tau_in.copy()
         rhs[iv] -= f1 * f2 * vv  # J^T Jdot v = f' f'' v²
         arm = self._tmp_arm
@@ -537,39 +589,24 @@ class Shield:
         model.armature = arm
         try:
             a = np.array(pin.aba(model, self._data, q, v, rhs))
-            if governed:
-                gov = self._govern(q, v, a, self._caps(ql, sig, f1))
-                if gov is not None:
-                    tau_in[iv] += gov[0]
-                    a += gov[1]
         finally:
             model.armature = self._armature0
-        tau_in[iv] -= f1 * (f1 * a[iv] + f2 * vv)
-        return tau_in, a
+        tau_out = tau_in.copy()
+        tau_out[iv] -= f1 * (f1 * a[iv] + f2 * vv)
+        return tau_out, a
 
     def _solve_dense(self, q: Array, v: Array, tau_in: Array, ctx: _Context) -> tuple[Array, Array]:
-        ql, vl, sig, f1, f2, governed = ctx
+        ql, f1, f2 = ctx
         nv = self.robot.nv
         iv = self._iv
         f1d = np.zeros(iv.size) if f1 is None else f1
         f2d = np.zeros(iv.size) if f2 is None else f2
         J = np.zeros((iv.size, nv))
         J[np.arange(iv.size), iv] = f1d
-        jdv = f2d * vl * vl
+        jdv = f2d * v[iv] * v[iv]
         Mt = self._metric_from(q, f1d)
         h = pin.nonLinearEffects(self._model, self._data, q, v)
         a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
-        if governed:
-            caps = self._caps(ql, sig, f1)
-            vn = vl + a[iv] * self.control_dt
-            target = _governed_target(vl, vn, caps)
-            g = np.flatnonzero(target != vn)
-            if g.size:
-                minv = np.linalg.inv(Mt)
-                cols = iv[g]
-                da = (target[g] - vn[g]) / self.control_dt
-                tau_in[cols] += np.linalg.solve(minv[np.ix_(cols, cols)], da)
-                a = np.linalg.solve(Mt, tau_in - h - J.T @ jdv)
         return tau_in - J.T @ (J @ a + jdv), a
 
     def metric(self, q: ArrayLike) -> Array:

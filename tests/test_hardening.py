@@ -303,10 +303,9 @@ def test_recovery_rejects_an_unlimited_joint() -> None:
         recovery.measure_recovery(robot, free)
 
 
-@pytest.mark.xfail(
-    strict=True, reason="recovery allocation saturates every joint: xarm7 joint7 at 8.6 v_max after 1 ms"
-)
-def test_recovery_step_does_not_fling_other_joints() -> None:
+def test_recovery_step_keeps_every_joint_within_its_velocity_limit() -> None:
+    # The recovering joint pulls on the light wrist through the coupling; the filter's velocity
+    # rows keep the next-step speed of every joint within its limit.
     robot = js.Robot.load("xarm7")
     shield = js.Shield(robot)
     i = robot.dof_index("joint2")
@@ -315,7 +314,8 @@ def test_recovery_step_does_not_fling_other_joints() -> None:
     v = np.zeros(robot.nv)
     tau = shield.torque(q, v, js.GravityCompensation(robot)(0.0, q, v))
     a = pin.aba(robot.model, robot.model.createData(), q, v, tau)
-    assert np.all(np.abs(a * shield.control_dt) <= robot.velocity_limit)
+    assert np.abs(tau[i]) > 0.5 * robot.effort_limit[i]  # the recovery acts
+    assert np.all(np.abs(a * shield.control_dt) <= robot.velocity_limit * (1.0 + 1e-6))
 
 
 def test_outside_raise_names_the_joint(robots: dict[str, js.Robot]) -> None:
@@ -339,7 +339,6 @@ def test_ur5_bang_bang_holds_the_limits_within_1_3_v_max() -> None:
         assert np.max(np.abs(traj.v) / robot.velocity_limit) < 1.3
 
 
-@pytest.mark.xfail(strict=True, reason="z1 under bang-bang −: joint5 reaches 17.7 v_max and joint2 crosses by 0.22 rad")
 def test_z1_bang_bang_holds_the_limits() -> None:
     robot = js.Robot.load("z1")
     traj = js.simulate(robot, js.Shield(robot).wrap(js.BangBang(robot, -1.0)), robot.neutral(), duration=0.6)

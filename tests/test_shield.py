@@ -54,6 +54,12 @@ def gravity_fd(r: js.Robot, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
     return out
 
 
+def shielded_range(r: js.Robot, shield: js.Shield) -> tuple[np.ndarray, np.ndarray]:
+    """The limits the shield holds: the URDF limits moved inward by the shield's margin."""
+    margin = shield.parameters.margin
+    return r.lower + margin, r.upper - margin
+
+
 def near_limit_state(
     r: js.Robot, shield: js.Shield, rng: np.random.Generator, share: float = 0.5
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -61,13 +67,14 @@ def near_limit_state(
     below the velocity limits and a nominal torque within the effort limits."""
     q = r.random_configuration(rng)
     band = shield.parameters.band
+    lower, upper = shielded_range(r, shield)
     lim = np.flatnonzero(r.limited)
     picked = lim[rng.random(lim.size) < share]
     if picked.size == 0:
         picked = lim[:1]
     for i in picked:
         depth = rng.uniform(0.05, 0.9) * band[i]
-        q[r.q_index[i]] = r.upper[i] - depth if rng.random() < 0.5 else r.lower[i] + depth
+        q[r.q_index[i]] = upper[i] - depth if rng.random() < 0.5 else lower[i] + depth
     vmax = np.where(np.isfinite(r.velocity_limit) & (r.velocity_limit > 0), r.velocity_limit, 1.0)
     v = rng.uniform(-0.5, 0.5, r.nv) * vmax
     tau = rng.uniform(-0.8, 0.8, r.nv) * r.effort_limit
@@ -140,6 +147,7 @@ def test_transparent_away_from_the_limits(name: str) -> None:
     r = robot(name)
     shield = js.Shield(r)
     band = shield.parameters.band
+    lower, upper = shielded_range(r, shield)
     rng = np.random.default_rng(11)
     lim = np.flatnonzero(r.limited)
     data = r.model.createData()
@@ -148,7 +156,7 @@ def test_transparent_away_from_the_limits(name: str) -> None:
     for _ in range(200):
         q = r.random_configuration(rng)
         for i in lim:
-            q[r.q_index[i]] = rng.uniform(r.lower[i] + 1.01 * band[i], r.upper[i] - 1.01 * band[i])
+            q[r.q_index[i]] = rng.uniform(lower[i] + 1.01 * band[i], upper[i] - 1.01 * band[i])
         assert not shield.in_band(q).any()
         v = rng.uniform(-0.05, 0.05, r.nv) * vmax
         tau = rng.uniform(-0.3, 0.3, r.nv) * r.effort_limit
@@ -212,9 +220,10 @@ def multi_map_torque(
 def one_joint_in_band(r: js.Robot, shield: js.Shield, joint: int, depth: float, rng: np.random.Generator) -> np.ndarray:
     q = r.neutral()
     band = shield.parameters.band
+    lower, upper = shielded_range(r, shield)
     for i in np.flatnonzero(r.limited):
-        q[r.q_index[i]] = rng.uniform(r.lower[i] + 1.5 * band[i], r.upper[i] - 1.5 * band[i])
-    q[r.q_index[joint]] = r.upper[joint] - (1.0 - depth) * band[joint]
+        q[r.q_index[i]] = rng.uniform(lower[i] + 1.5 * band[i], upper[i] - 1.5 * band[i])
+    q[r.q_index[joint]] = upper[joint] - (1.0 - depth) * band[joint]
     return q
 
 
@@ -326,7 +335,7 @@ def test_energy_is_conserved_by_the_unforced_complete_system() -> None:
     r = robot("planar3")
     shield = js.Shield(r, govern_velocity=False, damping=0.0, clip=False)
     q0 = r.neutral()
-    q0[0] = r.upper[0] - 0.5 * shield.parameters.band[0]
+    q0[0] = shielded_range(r, shield)[1][0] - 0.5 * shield.parameters.band[0]
     v0 = np.array([1.0, -0.5, 0.8])
     zero = np.zeros(r.nv)
     res = js.simulate_continuous(r, lambda t, q, v: shield.acceleration(q, v, zero), q0, v0, duration=0.5, samples=51)

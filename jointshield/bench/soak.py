@@ -1,17 +1,26 @@
 """Soak test: randomised adversarial rollouts of the default shield per arm.
 
 Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 10000 --jobs N --seed S``;
-replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it).
+replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it, with the same
+``--faults``).
 
 Each rollout (0.3–1 s) draws from its own seed: a start with every limited joint inside, near
 (in its band), exactly on, or beyond (up to 0.05 rad) a limit, and a random speed up to
 ``v_max`` (toward the nearer limit no faster than half the speed full braking stops in the
 remaining distance); a nominal controller (joint PD with a target up to 0.5 rad past the limits
 and stiffness up to 2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort
-limits switched every 20–100 ms, gravity compensation); and faults (Gaussian noise on q up to
-1e-3 rad and on v up to 1e-2 rad/s, one control period of delay, a 250 Hz loop, a plant whose
-inertias are off by ±20 %, a disturbance torque of up to 10 % of the effort limits added after
-the shield).
+limits switched every 20–100 ms, gravity compensation); and faults, each drawn independently
+and combined. Two fault profiles (``--faults``):
+
+``envelope`` (default): the faults the shield is documented to hold under, all at once: Gaussian
+noise on q up to 1e-3 rad and on v up to 1e-2 rad/s, one control period of delay at 1 kHz, a
+250 Hz loop (without delay), a plant whose inertias are off by ±20 %, and a disturbance torque
+added after the shield of up to 10 % of the effort limit, or of the torque that changes the
+joint's speed by 5 % of its velocity limit in one period, whichever is smaller (a light wrist
+without its rotor inertia in the URDF is thrown by far less than 10 % of its effort).
+
+``wide``: the same faults without those restrictions (delay at 250 Hz, the disturbance at up
+to 10 % of effort on every joint), to find where the guarantee ends.
 
 A rollout *violates* when a limited joint is outside its limits after every joint has been
 inside (a start beyond a limit is not a violation until the shield has brought it back), or
@@ -40,6 +49,7 @@ from ..simulation import simulate
 __all__ = ["Rollout", "RolloutResult", "draw_rollout", "main", "run_rollout", "scaled_plant"]
 
 CONTROLLERS = ("pd_past", "bangbang", "random", "gravity")
+FAULT_PROFILES = ("envelope", "wide")
 
 
 @dataclass(frozen=True)
@@ -48,6 +58,7 @@ class Rollout:
 
     robot: str
     seed: int
+    faults: str
     duration: float
     control_dt: float
     controller: str
@@ -107,27 +118,41 @@ def _shield(name: str, control_dt: float) -> Shield:
 
 
 @cache
+def _inertia_max(name: str) -> np.ndarray:
+    """Largest diagonal entry of M(q) per DoF over 64 sampled configurations [kg·m²]."""
+    r = _robot(name)
+    data = r.model.createData()
+    rng = np.random.default_rng(0)
+    return np.max([np.diag(pin.crba(r.model, data, r.random_configuration(rng))) for _ in range(64)], axis=0)
+
+
+@cache
 def _plant(name: str, scale: float) -> Robot:
     return scaled_plant(_robot(name), scale)
 
 
-def draw_rollout(robot: str, seed: int) -> Rollout:
-    """Draw the settings of rollout ``seed`` on ``robot``."""
+def draw_rollout(robot: str, seed: int, faults: str = "envelope") -> Rollout:
+    """Draw the settings of rollout ``seed`` on ``robot`` under the fault profile ``faults``."""
+    if faults not in FAULT_PROFILES:
+        raise ConfigurationError(f"unknown fault profile {faults!r}; choose from {list(FAULT_PROFILES)}")
     rng = np.random.default_rng(seed)
     r = _robot(robot)
     n = int(r.limited.sum())
     modes = tuple(str(m) for m in rng.choice(["inside", "near", "on", "beyond"], size=n, p=[0.4, 0.3, 0.15, 0.15]))
+    duration = float(rng.uniform(0.3, 1.0))
+    control_dt = float(rng.choice([1e-3, 4e-3], p=[0.8, 0.2]))
     return Rollout(
         robot=robot,
         seed=seed,
-        duration=float(rng.uniform(0.3, 1.0)),
-        control_dt=float(rng.choice([1e-3, 4e-3], p=[0.8, 0.2])),
+        faults=faults,
+        duration=duration,
+        control_dt=control_dt,
         controller=str(rng.choice(CONTROLLERS, p=[0.4, 0.2, 0.3, 0.1])),
         kp=float(np.exp(rng.uniform(np.log(50.0), np.log(2000.0)))),
         start_modes=modes,
         q_noise=float(rng.uniform(0.0, 1e-3)) if rng.random() < 0.3 else 0.0,
         v_noise=float(rng.uniform(0.0, 1e-2)) if rng.random() < 0.3 else 0.0,
-        delay=int(rng.random() < 0.2),
+        delay=int(rng.random() < 0.2 and (faults == "wide" or control_dt == 1e-3)),
         mass_scale=float(rng.choice([0.8, 1.0, 1.2], p=[0.15, 0.7, 0.15])),
         disturbance=float(rng.uniform(0.0, 0.1)) if rng.random() < 0.2 else 0.0,
     )
@@ -169,9 +194,9 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
     return q, v
 
 
-def run_rollout(robot: str, seed: int) -> RolloutResult:
+def run_rollout(robot: str, seed: int, faults: str = "envelope") -> RolloutResult:
     """Run rollout ``seed`` on ``robot`` (deterministic: the same seed replays the same run)."""
-    ro = draw_rollout(robot, seed)
+    ro = draw_rollout(robot, seed, faults)
     r = _robot(robot)
     shield = _shield(robot, ro.control_dt)
     rng = np.random.default_rng([seed, 1])
@@ -199,8 +224,12 @@ def run_rollout(robot: str, seed: int) -> RolloutResult:
 
         nominal = random_torque
 
-    dist = rng.normal(0.0, 1.0, (int(round(ro.duration / ro.control_dt)) + 2, r.nv)) * ro.disturbance * effort
-    dist = np.clip(dist, -ro.disturbance * effort, ro.disturbance * effort)
+    scale = ro.disturbance * effort
+    if ro.faults == "envelope":
+        vmax_d = np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
+        scale = np.minimum(scale, 0.05 * vmax_d * _inertia_max(robot) / ro.control_dt)
+    dist = rng.normal(0.0, 1.0, (int(round(ro.duration / ro.control_dt)) + 2, r.nv)) * scale
+    dist = np.clip(dist, -scale, scale)
     shielded = shield.wrap(nominal)
     outputs: list[np.ndarray] = []
 
@@ -236,7 +265,7 @@ def run_rollout(robot: str, seed: int) -> RolloutResult:
     )
 
 
-def _job(args: tuple[str, int]) -> RolloutResult:
+def _job(args: tuple[str, int, str]) -> RolloutResult:
     return run_rollout(*args)
 
 
@@ -275,6 +304,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--rollouts", type=int, default=1000, help="rollouts per robot")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     parser.add_argument("--seed", type=int, default=0, help="rollout i of a robot uses seed SEED + i")
+    parser.add_argument("--faults", choices=FAULT_PROFILES, default="envelope", help="fault profile (see above)")
     parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
     parser.add_argument("--list", action="store_true", help="print every violating or non-finite rollout")
     args = parser.parse_args(None if argv is None else list(argv))
@@ -282,10 +312,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise ConfigurationError(f"--rollouts and --jobs must be >= 1; got {args.rollouts}, {args.jobs}")
     if args.replay is not None:
         for name in args.robots:
-            res = run_rollout(name, args.replay)
+            res = run_rollout(name, args.replay, args.faults)
             print(asdict(res))
         return 0
-    tasks = [(name, args.seed + i) for name in args.robots for i in range(args.rollouts)]
+    tasks = [(name, args.seed + i, args.faults) for name in args.robots for i in range(args.rollouts)]
     if args.jobs == 1:
         results = [_job(t) for t in tasks]
     else:
