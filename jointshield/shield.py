@@ -40,6 +40,7 @@ import daqp
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import lsq_linear
 
 from ._checks import real_array, real_number
 from .barriers import Banded, Barrier, band_profile, band_slopes
@@ -111,6 +112,23 @@ def _decayed(bound: Array, v: Array, upper: bool) -> Array:
     if upper:
         return bound + GOVERNOR_DECAY * np.maximum(v - bound, 0.0)
     return bound + GOVERNOR_DECAY * np.minimum(v - bound, 0.0)
+
+
+def _soft_rows_lsq(A: Array, w: Array, bl: Array, bu: Array) -> Array:
+    r"""The filter's problem solved as bounded least squares, the fallback when DAQP stops short:
+    with :math:`z` a box variable per row, :math:`\min \lVert\xi\rVert^2 + \sum_k w_k (A_k\xi - z_k)^2`
+    over the box bounds of :math:`\xi` and :math:`z`, which has the same minimiser.
+    """
+    r, n = A.shape
+    sw = np.sqrt(w)
+    M = np.zeros((n + r, n + r))
+    M[:n, :n] = np.eye(n)
+    M[n:, :n] = sw[:, None] * A
+    M[n:, n:] = -np.diag(sw)
+    lo = np.maximum(bl, -1e12)
+    hi = np.minimum(bu, 1e12)
+    res = lsq_linear(M, np.zeros(n + r), bounds=(lo, hi), method="bvls")
+    return np.clip(np.asarray(res.x[:n], dtype=float), lo[:n], hi[:n])
 
 
 def _smoothstep(x: Array) -> Array:
@@ -487,7 +505,7 @@ class Shield:
             np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
         )
         if flag != 1 or not np.all(np.isfinite(x)):
-            return tau0, a0
+            x = _soft_rows_lsq(A[:, :n], w, bl, bu)
         dtau = scale * np.asarray(x[:n], dtype=float)
         return tau0 + dtau, a0 + minv @ dtau
 

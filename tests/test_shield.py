@@ -465,3 +465,27 @@ def test_shield_holds_the_limits_against_a_controller_pushing_past_them(name: st
     traj = js.simulate(r, shield.wrap(nominal), r.neutral(), duration=2.0)
     lim = r.limited
     assert np.all(traj.min_margin[lim] > 0.0), dict(zip(r.dof_names, traj.min_margin.round(5).tolist(), strict=True))
+
+
+def test_filter_fallback_solves_the_same_problem_as_daqp() -> None:
+    # The bounded least squares used when DAQP stops short has the QP's minimiser.
+    import daqp
+
+    from jointshield.shield import _soft_rows_lsq
+
+    rng = np.random.default_rng(21)
+    for _ in range(30):
+        n, r = int(rng.integers(2, 8)), int(rng.integers(1, 10))
+        A = rng.normal(0.0, 2.0, (r, n))
+        w = 10.0 ** rng.uniform(1.0, 6.0, r)
+        box = rng.uniform(0.2, 2.0, n)
+        lo_x, hi_x = -box, box * rng.uniform(0.5, 1.5, n)
+        centre = rng.normal(0.0, 3.0, r)
+        lo_r, hi_r = centre - rng.uniform(0.0, 1.0, r), centre + rng.uniform(0.0, 1.0, r)
+        lo_r[rng.random(r) < 0.3] = -np.inf
+        H = np.diag(np.concatenate([np.ones(n), w]))
+        Afull = np.hstack([A, -np.eye(r)])
+        bu, bl = np.concatenate([hi_x, hi_r]), np.concatenate([lo_x, lo_r])
+        x, _, flag, _ = daqp.solve(H, np.zeros(n + r), Afull, bu, bl, np.zeros(n + r, dtype=np.int32))
+        assert flag == 1
+        np.testing.assert_allclose(_soft_rows_lsq(A, w, bl, bu), x[:n], atol=1e-6)

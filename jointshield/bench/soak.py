@@ -160,10 +160,12 @@ def draw_rollout(robot: str, seed: int, faults: str = "envelope") -> Rollout:
 
 def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A start the shield can be held to: every joint inside its limits moves toward the nearer
-    limit no faster than half the speed from which full braking stops it there (and at most
-    ``v_max``), away from it at up to ``v_max``; a joint beyond a limit may move further out.
+    limit no faster than half the speed from which full braking stops it there, nor than covers
+    half the distance before the shield's first torque acts (one period, two with a delay), and
+    at most ``v_max``; away from it at up to ``v_max``. A joint beyond a limit may move further out.
     """
     q = r.random_configuration(rng, margin=0.0)
+    lag = (1 + ro.delay) * ro.control_dt  # time before the shield's first torque has acted [s]
     vmax = np.where(r.velocity_limit > 0, r.velocity_limit, 1.0)
     v = rng.uniform(-1.0, 1.0, r.nv) * vmax
     band = shield.parameters.band
@@ -177,7 +179,7 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
             x = q[r.q_index[i]]
             sign = 1.0 if x > 0.5 * (lo + up) else -1.0
             d = up - x if sign > 0 else x - lo
-            toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d))
+            toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d), 0.5 * d / lag)
             v[i] = sign * rng.uniform(-vmax[i], toward_max)
             continue
         if mode == "near":
@@ -189,7 +191,7 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
         else:
             q[r.q_index[i]] = up + rng.uniform(0.0, 0.05) if upper else lo - rng.uniform(0.0, 0.05)
             continue
-        toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d))
+        toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d), 0.5 * d / lag)
         v[i] = sign * rng.uniform(-vmax[i], toward_max)
     return q, v
 
