@@ -1,14 +1,26 @@
 """The benchmark: the shield holds the limits on the quick suite where the unshielded arm
-crosses them, the metrics agree with hand computation, reruns resume, the CBF-QP respects effort."""
+crosses them, the metrics agree with hand computation, reruns resume, the CBF-QP respects effort,
+tasks past their time budget are recorded as timed out."""
 
 from __future__ import annotations
+
+import math
+import types
 
 import numpy as np
 import pytest
 
 import jointshield as js
-from jointshield.bench import metrics, runner
-from jointshield.bench.baselines import METHODS, CBFQPFilter, SoftLimitFilter, TimedController, has_qpsolvers
+from jointshield.bench import metrics, report, runner
+from jointshield.bench.baselines import (
+    METHODS,
+    CBFQPFilter,
+    Method,
+    SoftLimitFilter,
+    TaskTimeout,
+    TimedController,
+    has_qpsolvers,
+)
 from jointshield.bench.scenarios import SCENARIOS, Scenario, perturbed_plant
 
 #: (robot, scenario) pairs of the quick suite in which the shield is known to cross a limit.
@@ -184,3 +196,82 @@ def test_method_contract(robots, method: str) -> None:
         assert tau.shape == (robot.nv,) and np.all(np.isfinite(tau))
         assert ctrl.last_nominal is not None and ctrl.last_nominal.shape == (robot.nv,)
     assert ctrl.calls == 5 and ctrl.seconds > 0.0
+
+
+def test_task_past_its_budget_is_recorded_as_timed_out(tmp_path) -> None:
+    # a real task with a budget far below what its rollouts need: every method is stopped inside
+    # its first rollout and recorded, the run goes on, the report lists the rows
+    suite = runner.Suite(["planar3"], ["pd_past_limits", "free_fall"], [1000.0], quick=True)
+    rows, meta = runner.run_suite(suite, tmp_path, jobs=1, progress=False, task_timeout=0.05)
+    assert len(rows) == 2 * len(METHODS) and meta["task_timeout_s"] == 0.05
+    assert {r["status"] for r in rows} == {"timeout"}
+    assert all(r["note"].startswith("timed out after") and r["rollouts"] == "" for r in rows)
+    text = report.format_report(rows, meta)
+    assert "planar3/pd_past_limits/jointshield@1000 Hz: timeout: timed out after" in text
+    again, meta = runner.run_suite(suite, tmp_path, jobs=1, progress=False, task_timeout=0.05)
+    assert meta["tasks_run"] == 0 and again == rows
+
+
+def test_task_budget_is_shared_by_the_methods_in_turn(robots) -> None:
+    task = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, tuple(METHODS), timeout=0.5)
+    rows = runner.run_task(task)
+    # each method gets its share, so no row is far past the budget and the rows are all there
+    assert [r["method"] for r in rows] == list(METHODS)
+    assert sum(float(r["seconds"]) for r in rows) < 0.5 + 0.2
+    assert all(r["status"] in ("ok", "timeout") for r in rows)
+
+
+def test_timed_controller_deadline(robots) -> None:
+    robot = robots["planar3"]
+    ctrl = TimedController(js.ZeroTorque(robot), METHODS["unshielded"].make_filter(robot, 1e-3), deadline=-math.inf)
+    with pytest.raises(TaskTimeout):
+        ctrl(0.0, robot.neutral(), np.zeros(robot.nv))
+
+
+def test_stuck_worker_is_killed_and_the_others_still_run() -> None:
+    # no cooperative budget (inf): only the runner's watchdog can end the first task, by killing
+    # its worker; the second task runs in a new pool
+    slow = runner.Task("planar3", "planar3", "pd_past_limits", 1000.0, False, tuple(METHODS))
+    fast = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, ("unshielded",))
+    out = dict(runner._execute([slow, fast], 1, kill_after=lambda t: 0.3 if t is slow else math.inf))
+    assert {r["status"] for r in out[slow]} == {"timeout"} and len(out[slow]) == len(METHODS)
+    assert out[slow][0]["note"].startswith("killed: still running")
+    assert [r["status"] for r in out[fast]] == ["ok"]
+
+
+class _Failing(Method):
+    name = "failing"
+
+    def make_filter(self, robot: js.Robot, control_dt: float) -> object:
+        def filt(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+            raise RuntimeError("solver blew up")
+
+        return filt
+
+
+def test_a_failing_method_is_recorded_and_the_others_still_run(monkeypatch) -> None:
+    monkeypatch.setitem(METHODS, "failing", _Failing())
+    task = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, ("failing", "unshielded"))
+    rows = {r["method"]: r for r in runner.run_task(task)}
+    assert rows["failing"]["status"] == "error" and "solver blew up" in rows["failing"]["note"]
+    assert rows["unshielded"]["status"] == "ok" and rows["unshielded"]["violations"] == "2"
+
+
+def test_task_timeout_option_is_checked() -> None:
+    with pytest.raises(js.ConfigurationError):
+        runner.main(["--task-timeout", "0", "--robots", "planar3"])
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if m != "cbf_qp" or has_qpsolvers()])
+def test_copied_filter_is_the_same_filter(robots, method: str) -> None:
+    # the runner deep-copies one filter per robot, method and rate instead of building one per rollout
+    robot = robots["panda"]
+    fresh, copied = METHODS[method].make_filter(robot, 1e-3), runner._make_filter(robot, method, 1e-3)
+    if not isinstance(copied, types.FunctionType):  # plain functions have no state to share
+        assert copied is not runner._make_filter(robot, method, 1e-3)
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        q = robot.random_configuration(rng)
+        v = rng.uniform(-1.0, 1.0, robot.nv) * robot.velocity_limit
+        tau = rng.uniform(-2.0, 2.0, robot.nv) * robot.effort_limit
+        assert np.array_equal(copied(q, v, tau), fresh(q, v, tau))  # type: ignore[operator]

@@ -26,6 +26,7 @@ a filtered controller ``(t, q, v) -> tau`` out, with ``last_nominal`` for the si
 from __future__ import annotations
 
 import importlib.util
+import math
 import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -49,6 +50,7 @@ __all__ = [
     "Method",
     "SoftLimitFilter",
     "SoftLimitParameters",
+    "TaskTimeout",
     "TimedController",
     "available_methods",
     "has_qpsolvers",
@@ -66,19 +68,37 @@ def has_qpsolvers() -> bool:
     return importlib.util.find_spec("qpsolvers") is not None and importlib.util.find_spec("daqp") is not None
 
 
+class TaskTimeout(Exception):
+    """A rollout ran past the wall-clock deadline of its benchmark task (see :class:`TimedController`)."""
+
+
 class TimedController:
     """A filtered controller: calls ``nominal``, then ``filter(q, v, tau_nom)``; stores
     ``last_nominal`` and accumulates the time spent in the filter [s].
+
+    Parameters
+    ----------
+    nominal:
+        The nominal controller ``(t, q, v) -> tau`` [N·m].
+    filt:
+        The method's filter ``(q, v, tau_nom) -> tau`` [N·m].
+    deadline:
+        Wall-clock deadline on the :func:`time.perf_counter` clock [s]: a call after it raises
+        :class:`TaskTimeout`, which ends the rollout from inside the simulation loop (one check per
+        control period). Default: none.
     """
 
-    def __init__(self, nominal: NominalController, filt: object) -> None:
+    def __init__(self, nominal: NominalController, filt: object, deadline: float = math.inf) -> None:
         self.nominal = nominal
         self.filter = filt
+        self.deadline = float(deadline)
         self.last_nominal: Array | None = None
         self.calls = 0
         self.seconds = 0.0
 
     def __call__(self, t: float, q: Array, v: Array) -> Array:
+        if perf_counter() > self.deadline:
+            raise TaskTimeout(f"deadline passed at t = {t:.6g} s of the rollout, after {self.calls} control periods")
         tau = np.asarray(self.nominal(t, q, v), dtype=float)
         self.last_nominal = tau
         t0 = perf_counter()

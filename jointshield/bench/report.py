@@ -60,6 +60,16 @@ def _viol(r: dict[str, str] | None) -> str:
     return f"**{v}/{n}**" if v else f"0/{n}"
 
 
+def _budget(rows: Sequence[dict[str, str]], meta: dict[str, Any]) -> str:
+    """``"; N s of compute in the methods' rollouts, …"`` for the header (empty without timings)."""
+    secs = [float(r["seconds"]) for r in rows if r.get("seconds")]
+    out = f"; {sum(secs):.0f} s of compute in the methods' rollouts" if secs else ""
+    budget = meta.get("task_timeout_s")
+    if budget:
+        out += f"; task budget {float(budget):g} s (`--task-timeout`)"
+    return out
+
+
 def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: Any = None) -> str:
     """Render the report (Markdown)."""
     ok = [r for r in rows if r["scenario"] != "-"]
@@ -76,9 +86,13 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
         f"The {kind}: {len(robots)} robots × {len(scen)} scenarios × {len(methods)} methods at "
         f"{', '.join(f'{float(x):g} Hz' for x in rates)}; every method runs on the same rollouts "
         "(zero-order hold, plant clipped to its effort limits). "
-        f"Wall time of the last run: {meta.get('elapsed_s', float('nan')):.0f} s with {meta.get('jobs')} processes.",
+        f"Wall time of the last run: {meta.get('elapsed_s', float('nan')):.0f} s with {meta.get('jobs')} processes"
+        + _budget(ok, meta)
+        + ".",
         "",
-        "Regenerate with `python -m jointshield.bench" + (" --quick" if meta.get("quick") else "") + " --out DIR`.",
+        "Regenerate with `python -m jointshield.bench" + (" --quick" if meta.get("quick") else "") + " --out DIR`. "
+        "Each robot × scenario × rate task has a wall-clock budget (`--task-timeout`); a method still running "
+        "past its share of it is stopped and recorded as `timeout`, listed at the end with failed tasks.",
         "",
         "Methods: " + ", ".join(f"`{m}`" for m in methods) + ".",
         "",
@@ -164,14 +178,14 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
             )
     else:
         L.append("Nowhere in this run.")
-    errors = [r for r in ok if r["status"] == "error"]
-    L += ["", "## Robots not benchmarked and failed tasks", ""]
+    errors = [r for r in ok if r["status"] in ("error", "timeout")]
+    L += ["", "## Robots not benchmarked, failed and timed-out tasks", ""]
     if not problems and not errors:
         L.append("None.")
     for r in problems:
         L.append(f"- {r['robot']}: {r['note']}")
     for r in errors:
-        L.append(f"- {r['robot']}/{r['scenario']}/{r['method']}@{r['rate_hz']} Hz: {r['note']}")
+        L.append(f"- {r['robot']}/{r['scenario']}/{r['method']}@{r['rate_hz']} Hz: {r['status']}: {r['note']}")
     L += ["", "## Environment", "", f"- CPU: {cpu_name()}"]
     for k, v in versions().items():
         L.append(f"- {k}: {v}")

@@ -1,21 +1,36 @@
 """Run the benchmark: robots × scenarios × control rates, every method on the same rollouts,
 in parallel processes, with resumable results in one CSV file.
 
-``python -m jointshield.bench [--quick] [--robots …] [--scenarios …] [--out DIR] [--jobs N]``
+``python -m jointshield.bench [--quick] [--robots …] [--scenarios …] [--rates …] [--out DIR]
+[--jobs N] [--task-timeout SECONDS]``
+
+A *task* is one robot × scenario × rate, run for every method; it writes one row per method.
+The ``status`` of a row is ``ok``, ``timeout`` (the task ran out of its wall-clock budget, see
+:func:`run_task` and :data:`TASK_TIMEOUT`), ``error`` (the method or the task raised; the note
+says what), ``skipped`` (a method that cannot run here, or a robot without limited joints) or
+``load_error`` (a robot that could not be loaded). Robots that are not benchmarked get one row
+with scenario ``-``, so the report lists them instead of dropping them.
+
+Rows already in ``results.csv`` are not run again, whatever their status; delete the
+``timeout`` rows (or use another ``--out``) to retry them with a larger ``--task-timeout``.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import math
+import multiprocessing
 import os
+import signal
 import sys
 import time
-from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 from time import perf_counter
@@ -29,9 +44,10 @@ from ..errors import ConfigurationError, InvalidInputError, JointShieldError
 from ..robot import EXAMPLE_ROBOTS, Robot
 from ..shield import Shield
 from ..simulation import simulate
-from .baselines import METHODS, TimedController, available_methods
+from .baselines import METHODS, TaskTimeout, TimedController, available_methods
 from .metrics import (
     RolloutMetrics,
+    ViabilityState,
     aggregate,
     rollout_metrics,
     viability_duration,
@@ -43,7 +59,9 @@ from .scenarios import SCENARIOS, Rollout, get_scenario
 __all__ = [
     "COLUMNS",
     "DEFAULT_RATES",
+    "KILL_GRACE",
     "QUICK_ROBOTS",
+    "TASK_TIMEOUT",
     "Suite",
     "Task",
     "default_robots",
@@ -73,6 +91,7 @@ COLUMNS = (
     "viable_states",
     "held_states",
     "coverage",
+    "seconds",
     "note",
 )
 VIABILITY = "viability"
@@ -80,6 +99,16 @@ DEFAULT_RATES = (1000.0, 250.0)
 QUICK_ROBOTS = ("planar3", "panda", "ur5")
 #: Viability grid: distances as shares of the range, speeds as shares of the velocity limit.
 GRID = {"full": ((0.02, 0.05, 0.1), (0.33, 0.67, 1.0)), "quick": ((0.05,), (1.0,))}
+#: Default wall-clock budget of one task [s] (``--task-timeout``). The slowest tasks of the
+#: default suite take 10 to 14 s on one core of a 2-core Xeon (the ur5 viability grid at 1 kHz,
+#: the tiago velocity-limit starts), so 120 s leaves room for a slower machine or shield while
+#: a stalled task costs at most two minutes of one worker instead of the whole run.
+TASK_TIMEOUT = 120.0
+#: Time past its budget [s] after which the runner kills the worker process of a task that did
+#: not stop by itself (a step stuck in compiled code never reaches the cooperative check).
+KILL_GRACE = 30.0
+#: How often the runner looks for finished and overdue tasks [s].
+POLL = 0.5
 
 
 def default_robots() -> list[str]:
@@ -97,6 +126,8 @@ class Task:
     rate_hz: float
     quick: bool
     methods: tuple[str, ...]
+    #: Wall-clock budget [s] of the whole task (``math.inf``: none).
+    timeout: float = field(default=math.inf)
 
     def keys(self) -> list[tuple[str, str, str, str]]:
         return [(self.robot, self.scenario, m, _rate(self.rate_hz)) for m in self.methods]
@@ -139,8 +170,33 @@ def _aba_us(robot: Robot, states: Sequence[tuple[np.ndarray, np.ndarray, np.ndar
     return (perf_counter() - t0) / max(1, len(states)) * 1e6
 
 
-def _run(robot: Robot, method: str, rollout: Rollout, control_dt: float) -> tuple[Any, TimedController]:
-    ctrl = TimedController(rollout.nominal, METHODS[method].make_filter(robot, control_dt))
+#: Filters as built, never called, by ``(id(robot), method, control_dt)``, with their robot (so the id stays
+#: its own); see :func:`_make_filter`.
+_PROTOTYPES: dict[tuple[int, str, float], tuple[Robot, object]] = {}
+
+
+def _make_filter(robot: Robot, method: str, control_dt: float) -> object:
+    """A fresh filter of ``method``: a deep copy of one built once per robot, method and rate.
+
+    Building a shield or the CBF-QP filter samples 256 configurations (about 15 ms on a 2-core
+    Xeon); over the up to 120 rollouts of a task (the viability grid) that was about a quarter of
+    the task's time. A deep copy of a filter that was never called (about 0.3 ms) is the same
+    filter in the same state, so the rollouts do not change (``tests/test_bench.py`` checks this
+    bit for bit). Falls back to building when a filter cannot be copied.
+    """
+    key = (id(robot), method, float(control_dt))
+    if key not in _PROTOTYPES:
+        _PROTOTYPES[key] = (robot, METHODS[method].make_filter(robot, control_dt))
+    try:
+        return copy.deepcopy(_PROTOTYPES[key][1])
+    except Exception:  # noqa: BLE001 - not copyable: build it
+        return METHODS[method].make_filter(robot, control_dt)
+
+
+def _run(
+    robot: Robot, method: str, rollout: Rollout, control_dt: float, deadline: float = math.inf
+) -> tuple[Any, TimedController]:
+    ctrl = TimedController(rollout.nominal, _make_filter(robot, method, control_dt), deadline)
     kwargs = dict(
         plant=rollout.plant,
         q_noise=rollout.q_noise,
@@ -152,7 +208,7 @@ def _run(robot: Robot, method: str, rollout: Rollout, control_dt: float) -> tupl
     try:
         traj = simulate(robot, ctrl, rollout.q0, rollout.v0, rollout.duration, control_dt, **kwargs)  # type: ignore[arg-type]
     except InvalidInputError:  # the plant diverged (unfiltered runs far past a limit): stop at the crossing
-        ctrl = TimedController(rollout.nominal, METHODS[method].make_filter(robot, control_dt))
+        ctrl = TimedController(rollout.nominal, _make_filter(robot, method, control_dt), deadline)
         traj = simulate(
             robot,
             ctrl,
@@ -166,59 +222,134 @@ def _run(robot: Robot, method: str, rollout: Rollout, control_dt: float) -> tupl
     return traj, ctrl
 
 
-def run_task(task: Task) -> list[dict[str, str]]:
-    """Run one task; returns one row per method (see :data:`COLUMNS`)."""
-    robot = _robot(task.spec)
-    dt = 1.0 / task.rate_hz
-    band = Shield(robot, control_dt=dt).parameters.band
-    if task.scenario == VIABILITY:
-        return _run_viability(task, robot, dt, band)
-    rollouts = get_scenario(task.scenario).rollouts(robot, quick=task.quick)
-    rows = []
-    for method in task.methods:
-        results: list[RolloutMetrics] = []
-        seconds, calls, aba, last = 0.0, 0, 0.0, None
+@dataclass
+class _Measured:
+    """What one method did on the rollouts of a task."""
+
+    results: list[RolloutMetrics]
+    seconds: float
+    status: str = "ok"
+    note: str = ""
+    step_us: float = math.nan
+    aba_us: float = math.nan
+
+
+def _deadlines(end: float, n: int) -> list[float]:
+    """Deadlines of ``n`` methods run in turn, sharing what is left until ``end`` [s]."""
+    now = perf_counter()
+    return [now + (end - now) * (i + 1) / n for i in range(n)]
+
+
+def _measure(
+    robot: Robot, method: str, rollouts: Sequence[Rollout], dt: float, band: np.ndarray, deadline: float
+) -> _Measured:
+    t0 = perf_counter()
+    results: list[RolloutMetrics] = []
+    seconds, calls, last = 0.0, 0, None
+    try:
         for r in rollouts:
-            traj, ctrl = _run(robot, method, r, dt)
+            traj, ctrl = _run(robot, method, r, dt, deadline)
             results.append(rollout_metrics(traj, robot, band))
             seconds += ctrl.seconds
             calls += ctrl.calls
             last = traj
-        if last is not None:
-            idx = np.linspace(0, len(last) - 2, min(200, len(last) - 1)).astype(int)
-            states = [(last.q[k], last.v[k], np.nan_to_num(last.tau_applied[k])) for k in idx]
-            aba = _aba_us(robot, states)
-        step = seconds / max(1, calls) * 1e6
+    except TaskTimeout:
+        note = (
+            f"timed out after {len(results)}/{len(rollouts)} rollouts: "
+            f"its share of the task budget was {deadline - t0:.3g} s"
+        )
+        return _Measured(results, perf_counter() - t0, "timeout", note)
+    except Exception as exc:  # noqa: BLE001 - a failing method is recorded, the others still run
+        note = f"{type(exc).__name__}: {exc} (rollout {len(results) + 1}/{len(rollouts)})".replace("\n", " ")
+        return _Measured(results, perf_counter() - t0, "error", note)
+    aba = math.nan
+    if last is not None:
+        idx = np.linspace(0, len(last) - 2, min(200, len(last) - 1)).astype(int)
+        states = [(last.q[k], last.v[k], np.nan_to_num(last.tau_applied[k])) for k in idx]
+        aba = _aba_us(robot, states)
+    step = seconds / max(1, calls) * 1e6 if calls else math.nan
+    return _Measured(results, perf_counter() - t0, step_us=step, aba_us=aba)
+
+
+def run_task(task: Task) -> list[dict[str, str]]:
+    """Run one task; returns one row per method (see :data:`COLUMNS`).
+
+    The task's wall-clock budget (``task.timeout`` [s], counted from its start) is shared by its
+    methods in turn: when the methods start, method ``i`` of ``n`` gets until ``(i + 1) / n`` of
+    what is left of the budget, so time a fast method leaves is passed on and a method that
+    stalls costs at most its own share. A method past its deadline is stopped inside its rollout
+    (:class:`~jointshield.bench.baselines.TaskTimeout`, checked once per control period) and its
+    row has status ``timeout``; a method that raises has status ``error``; neither affects the
+    other methods' rows.
+    """
+    end = perf_counter() + task.timeout
+    robot = _robot(task.spec)
+    dt = 1.0 / task.rate_hz
+    band = Shield(robot, control_dt=dt).parameters.band
+    if task.scenario == VIABILITY:
+        return _run_viability(task, robot, dt, band, end)
+    rollouts = get_scenario(task.scenario).rollouts(robot, quick=task.quick)
+    rows = []
+    for method, deadline in zip(task.methods, _deadlines(end, len(task.methods)), strict=True):
+        m = _measure(robot, method, rollouts, dt, band, deadline)
+        if m.status != "ok":
+            rows.append(_row(task, method, status=m.status, seconds=m.seconds, note=m.note))
+            continue
+        ratio = m.step_us / m.aba_us if m.aba_us else math.nan
         rows.append(
             _row(
-                task, method, **aggregate(results), step_us=step, aba_us=aba, step_ratio=step / aba if aba else math.nan
+                task,
+                method,
+                **aggregate(m.results),
+                step_us=m.step_us,
+                aba_us=m.aba_us,
+                step_ratio=ratio,
+                seconds=m.seconds,
             )
         )
     return rows
 
 
-def _run_viability(task: Task, robot: Robot, dt: float, band: np.ndarray) -> list[dict[str, str]]:
+def _run_viability(task: Task, robot: Robot, dt: float, band: np.ndarray, end: float) -> list[dict[str, str]]:
     dists, speeds = GRID["quick" if task.quick else "full"]
     a_brake = Shield(robot, control_dt=dt).parameters.brake_acceleration
     grid = viability_grid(robot, dists, speeds)
-    viable = []
+    t0 = perf_counter()
+    viable: list[tuple[ViabilityState, float]] = []
     for s in grid:
+        if perf_counter() > end:
+            note = f"timed out in the braking check of the grid after {len(viable)} viable of {len(grid)} states"
+            return [_row(task, m, status="timeout", note=note) for m in task.methods]
         dur = viability_duration(robot, s, float(a_brake[s.joint]))
         if viable_by_braking(robot, s, dur, dt):
             viable.append((s, dur))
+    check = perf_counter() - t0
+    gravity = GravityCompensation(robot)
+    rollouts = []
+    for s, dur in viable:
+        q0, v0 = s.initial_state(robot)
+        rollouts.append(Rollout(f"j{s.joint}{s.side:+d}", gravity, q0, v0, dur, 0))
+    note = f"{len(grid)} grid states (braking check {check:.3g} s), nominal: gravity compensation"
     rows = []
-    for method in task.methods:
-        results = []
-        for s, dur in viable:
-            q0, v0 = s.initial_state(robot)
-            r = Rollout(f"j{s.joint}{s.side:+d}", GravityCompensation(robot), q0, v0, dur, 0)
-            traj, _ = _run(robot, method, r, dt)
-            results.append(rollout_metrics(traj, robot, band))
-        held = sum(not m.violated for m in results)
-        agg = aggregate(results)
+    for method, deadline in zip(task.methods, _deadlines(end, len(task.methods)), strict=True):
+        m = _measure(robot, method, rollouts, dt, band, deadline)
+        if m.status != "ok":
+            rows.append(_row(task, method, status=m.status, viable_states=len(viable), seconds=m.seconds, note=m.note))
+            continue
+        held = sum(not r.violated for r in m.results)
         cov = held / len(viable) if viable else math.nan
-        note = f"{len(grid)} grid states, nominal: gravity compensation"
-        rows.append(_row(task, method, **agg, viable_states=len(viable), held_states=held, coverage=cov, note=note))
+        rows.append(
+            _row(
+                task,
+                method,
+                **aggregate(m.results),
+                viable_states=len(viable),
+                held_states=held,
+                coverage=cov,
+                seconds=m.seconds,
+                note=note,
+            )
+        )
     return rows
 
 
@@ -281,7 +412,21 @@ class Suite:
 
     @classmethod
     def default(cls, quick: bool = False) -> Suite:
-        """The quick suite (three robots, 1 kHz) or the default one (every robot, 1 kHz and 250 Hz)."""
+        """The quick suite (three robots, 1 kHz) or the default one (every robot, 1 kHz and 250 Hz).
+
+        Budget of the default suite (15 minutes on 2 cores): with example-robot-data 6 it has 17
+        robots that load and have limited joints (so100 does not load, double_pendulum has no
+        limits; both get a row), so 17 × 9 × 2 = 306 tasks. Measured one at a time on a 2-core
+        Xeon they take 0.2 to 14 s, about 800 s in all, so about 7 minutes with two workers.
+        Where the time goes: the plant is integrated in 0.1 ms substeps whatever the control
+        rate, so a 250 Hz task costs about 60 % of a 1 kHz one; the viability grid (about 20 %)
+        and the velocity-limit starts (one rollout per joint, about 15 %) are the largest
+        scenarios; building a shield or CBF-QP filter per rollout is avoided (see
+        :func:`_make_filter`). The rollouts are not shortened to save time: limits are first
+        crossed as late as 1.45 s into the 1.5 s rollouts (the shield with a perturbed plant;
+        after 1.2 s with sensor noise or delay) and 0.89 s into the 1 s velocity-limit starts
+        (CBF-QP), see :class:`~jointshield.bench.scenarios.Scenario`.
+        """
         scen = [*SCENARIOS, VIABILITY]
         if quick:
             return cls(list(QUICK_ROBOTS), scen, [1000.0], quick=True)
@@ -303,12 +448,135 @@ def _check_robot(spec: str) -> str | None:
     return None
 
 
+def _cpus() -> int:
+    """CPUs this process may run on (the affinity mask where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _timeout_rows(task: Task, note: str) -> list[dict[str, str]]:
+    return [_row(task, m, status="timeout", note=note) for m in task.methods]
+
+
+def _error_rows(task: Task, note: str) -> list[dict[str, str]]:
+    return [_row(task, m, status="error", note=note.replace("\n", " ")) for m in task.methods]
+
+
+def _kill_after(task: Task) -> float:
+    """Seconds after its start at which a task's worker is killed: its budget plus :data:`KILL_GRACE`."""
+    return task.timeout + KILL_GRACE
+
+
+_started: Any = None
+
+
+def _init_worker(started: Any) -> None:
+    global _started
+    _started = started
+
+
+def _run_reported(index: int, task: Task) -> list[dict[str, str]]:
+    """:func:`run_task` in a worker, first telling the runner which process started it when."""
+    if _started is not None:
+        _started.put((index, os.getpid(), time.monotonic()))
+    return run_task(task)
+
+
+def _execute(
+    tasks: Sequence[Task], workers: int, kill_after: Callable[[Task], float] = _kill_after
+) -> Iterator[tuple[Task, list[dict[str, str]]]]:
+    """Run ``tasks`` in ``workers`` processes; yields ``(task, rows)`` as each one ends.
+
+    The fallback behind the cooperative budget of :func:`run_task`: a task still running
+    ``kill_after(task)`` seconds after it started has its worker process killed and is
+    reported as timed out. The other tasks of that pool are run again in a new one. A worker
+    that dies by itself is handled the same way, except that the tasks it may have been running
+    are retried once before they are reported as errors.
+    """
+    ctx = multiprocessing.get_context()
+    remaining = dict(enumerate(tasks))
+    crashes: dict[int, int] = {}
+    while remaining:
+        started_queue = ctx.SimpleQueue()
+        pool = ProcessPoolExecutor(
+            max_workers=max(1, min(workers, len(remaining))),
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(started_queue,),
+        )
+        futures = {pool.submit(_run_reported, i, t): i for i, t in remaining.items()}
+        started: dict[int, tuple[int, float]] = {}
+        try:
+            while futures:
+                done, _ = wait(futures, timeout=POLL, return_when=FIRST_COMPLETED)
+                while not started_queue.empty():
+                    i, pid, t0 = started_queue.get()
+                    started[i] = (pid, t0)
+                broken = False
+                for fut in done:
+                    i = futures.pop(fut)
+                    try:
+                        rows = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    except Exception as exc:  # noqa: BLE001 - one failed task must not lose the others
+                        rows = _error_rows(remaining[i], f"{type(exc).__name__}: {exc}")
+                    yield remaining.pop(i), rows
+                now = time.monotonic()
+                late = [
+                    (i, pid, now - t0)
+                    for i, (pid, t0) in started.items()
+                    if i in remaining and now - t0 > kill_after(remaining[i])
+                ]
+                for i, pid, age in late:
+                    try:
+                        os.kill(pid, getattr(signal, "SIGKILL", signal.SIGTERM))
+                    except OSError:  # it ended in the meantime
+                        pass
+                    task = remaining.pop(i)
+                    note = f"killed: still running {age:.3g} s after it started (task budget {task.timeout:g} s)"
+                    yield task, _timeout_rows(task, note)
+                if broken and not late:  # a worker died by itself, maybe while running these tasks
+                    suspects = [i for i in started if i in remaining] or list(remaining)
+                    for i in suspects:
+                        crashes[i] = crashes.get(i, 0) + 1
+                        if crashes[i] > 1:
+                            yield remaining[i], _error_rows(remaining.pop(i), "the worker process died (twice)")
+                if broken or late:
+                    break
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
 def run_suite(
-    suite: Suite, out: Path, jobs: int | None = None, progress: bool = True
+    suite: Suite,
+    out: Path,
+    jobs: int | None = None,
+    progress: bool = True,
+    task_timeout: float = TASK_TIMEOUT,
 ) -> tuple[list[dict[str, str]], dict[str, Any]]:
     """Run the suite into ``out/results.csv`` (rows already there are skipped); returns every
     row of the file and the run's metadata (also written to ``out/run.json``).
+
+    Parameters
+    ----------
+    suite:
+        What to run.
+    out:
+        Output directory.
+    jobs:
+        Worker processes (default: the CPUs this process may use).
+    progress:
+        Print a progress bar on stderr.
+    task_timeout:
+        Wall-clock budget of one task [s] (``math.inf``: none); see :func:`run_task` and
+        :func:`_execute` for what happens past it.
     """
+    if not task_timeout > 0.0:
+        raise ConfigurationError(f"task_timeout must be > 0 [s]; got {task_timeout!r}")
     for s in suite.scenarios:
         if s != VIABILITY:
             get_scenario(s)
@@ -318,6 +586,7 @@ def run_suite(
     writer = _Writer(path)
     t0 = time.perf_counter()
     tasks: list[Task] = []
+    workers = jobs or _cpus()
     try:
         for spec in suite.robots:
             label = _label(spec)
@@ -332,7 +601,7 @@ def run_suite(
                 continue
             for scenario in suite.scenarios:
                 for rate in suite.rates:
-                    task = Task(label, spec, scenario, float(rate), suite.quick, tuple(methods))
+                    task = Task(label, spec, scenario, float(rate), suite.quick, tuple(methods), float(task_timeout))
                     skipped = [
                         _row(task, m, status="skipped", note=notes[m])
                         for m in notes
@@ -342,31 +611,21 @@ def run_suite(
                     if not all(k in done for k in task.keys()):
                         tasks.append(task)
         n = len(tasks)
-        workers = jobs or os.cpu_count() or 1
         if progress:
             print(f"{n} tasks ({len(done)} rows already in {path}), {workers} processes", file=sys.stderr)
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_task, t): t for t in tasks}
-            for i, fut in enumerate(as_completed(futures), 1):
-                t = futures[fut]
-                try:
-                    rows = fut.result()
-                except Exception as exc:  # noqa: BLE001 - one failed task must not lose the others
-                    rows = [
-                        _row(t, m, status="error", note=f"{type(exc).__name__}: {exc}".replace("\n", " "))
-                        for m in t.methods
-                    ]
-                writer.write(r for r in rows if _key(r) not in done)
-                if progress:
-                    _progress(i, n, t, time.perf_counter() - t0)
+        for i, (t, rows) in enumerate(_execute(tasks, workers), 1):
+            writer.write(r for r in rows if _key(r) not in done)
+            if progress:
+                _progress(i, n, t, time.perf_counter() - t0)
     finally:
         writer.close()
     elapsed = time.perf_counter() - t0
     meta: dict[str, Any] = {
         "elapsed_s": elapsed,
-        "jobs": jobs or os.cpu_count() or 1,
+        "jobs": workers,
         "quick": suite.quick,
         "tasks_run": len(tasks),
+        "task_timeout_s": task_timeout if math.isfinite(task_timeout) else None,
         "method_notes": notes,
     }
     (out / "run.json").write_text(json.dumps(meta, indent=2))
@@ -393,6 +652,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--rates", nargs="+", type=float, help="control rates [Hz] (default 1000 250; quick 1000)")
     parser.add_argument("--out", type=Path, default=Path("bench-results"), help="output directory")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument(
+        "--task-timeout",
+        type=float,
+        default=TASK_TIMEOUT,
+        metavar="SECONDS",
+        help=f"wall-clock budget of one robot × scenario × rate task [s] (default {TASK_TIMEOUT:g}; inf: none); "
+        "methods still running past it are recorded with status 'timeout'",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(None if argv is None else list(argv))
     suite = Suite.default(quick=args.quick)
@@ -404,9 +671,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         suite.rates = list(args.rates)
     if args.jobs is not None and args.jobs < 1:
         raise ConfigurationError(f"--jobs must be >= 1; got {args.jobs}")
+    if not args.task_timeout > 0.0:
+        raise ConfigurationError(f"--task-timeout must be > 0 [s] (inf for none); got {args.task_timeout:g}")
     from .report import write_report
 
-    rows, meta = run_suite(suite, args.out, jobs=args.jobs, progress=not args.no_progress)
+    rows, meta = run_suite(
+        suite, args.out, jobs=args.jobs, progress=not args.no_progress, task_timeout=args.task_timeout
+    )
     report = write_report(rows, meta, args.out / "report.md", suite)
     print(f"results: {args.out / 'results.csv'}\nreport:  {report}")
     return 0

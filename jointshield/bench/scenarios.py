@@ -130,6 +130,15 @@ class Rollout:
 class Scenario(ABC):
     """A family of rollouts. Subclasses set :attr:`name`, :attr:`description` and implement
     :meth:`rollouts`.
+
+    Parameters
+    ----------
+    duration:
+        Length of the rollouts of the default suite [s]. The default 1.5 s is not cut for run
+        time: in the default suite the shield first crosses a limit as late as 1.45 s in (perturbed
+        plant, ur10_limited), 1.2 s in with sensor noise (z1, ur3_limited) and 1.3 s in with one
+        period of delay at 250 Hz (ur3_limited); a rollout costs about 0.15 s of plant
+        integration on one core at either rate.
     """
 
     name: str = ""
@@ -210,6 +219,9 @@ class BangBangEffort(Scenario):
 class VelocityLimitStart(Scenario):
     """Each limited joint in turn starts 10 % of its range from its lower limit, moving toward it
     at its velocity limit; the nominal controller compensates gravity.
+
+    One rollout per joint, of 1 s (0.4 s in the quick suite): the baselines first cross as late
+    as 0.89 s in (CBF-QP on z1), so the rollouts are not shorter.
     """
 
     name = "velocity_limit_start"
