@@ -8,9 +8,9 @@ Run ``python -m jointshield.bench.faults velocity|faults|chatter [--robots panda
 * ``faults``: the smallest margin to a limit [rad] (negative: violated) of a joint PD pushing
   0.3 rad past the upper limits, with one fault at a time: plant inertias scaled, Gaussian noise
   on q or v, whole control periods of delay, a 250 Hz loop.
-* ``chatter``: a joint PD holding every joint 0.3 rad past its upper limit; after the approach
-  transient (``--settle`` s) the largest per-step change of the shield's torque as a share of
-  the effort limit.
+* ``chatter``: a joint PD (gains scaled by each joint's inertia, :func:`stiff_pd`) holding every
+  joint 0.3 rad past its upper limit; after the approach transient (``--settle`` s) the largest
+  per-step change of the shield's torque as a share of the effort limit.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from ..simulation import simulate
 from ..trajectory import Trajectory
 from .soak import scaled_plant
 
-__all__ = ["DEFAULT_ROBOTS", "FaultRun", "chatter", "fault_run", "main", "velocity_tolerance"]
+__all__ = ["DEFAULT_ROBOTS", "FaultRun", "chatter", "fault_run", "main", "stiff_pd", "velocity_tolerance"]
 
 DEFAULT_ROBOTS = ("panda", "ur3", "ur5", "ur10", "xarm7", "z1", "so101", "kinova", "baxter", "talos_arm")
 FAULTS = ("none", "mass", "q_noise", "v_noise", "delay", "dt")
@@ -112,10 +112,22 @@ def fault_run(robot: Robot, fault: str, level: float, *, duration: float = 2.0, 
     return FaultRun(robot.name, fault, level, float(m[worst]), _speed_ratio(robot, traj), robot.dof_names[worst])
 
 
+def stiff_pd(robot: Robot, shield: Shield, hz: float = 5.0) -> JointPD:
+    """A joint PD to 0.3 rad past every upper limit whose gains scale with each joint's inertia:
+    ``kp = ω² M_ii,max``, ``kd = 2 ω M_ii,max`` (critically damped at ``hz``), so it is stable on
+    the 1 kHz zero-order-hold loop on every joint (a fixed ``kd`` of 20 N·m·s/rad on a wrist of
+    0.01 kg·m² is unstable at 1 kHz by itself, and its oscillation is not the shield's chatter).
+    """
+    m = np.where(shield.parameters.inertia_max > 0.0, shield.parameters.inertia_max, 1.0)
+    w = 2.0 * np.pi * hz
+    return JointPD(robot, _past_upper(robot), kp=w * w * m, kd=2.0 * w * m)
+
+
 def chatter(
     robot: Robot, *, duration: float = 2.0, settle: float = 1.0
 ) -> tuple[float, str, float, str, np.ndarray, np.ndarray]:
-    """Per-step torque change of a PD pushing every joint 0.3 rad past its upper limit (``kp`` 200).
+    """Per-step torque change of a PD pushing every joint 0.3 rad past its upper limit
+    (:func:`stiff_pd`).
 
     Returns
     -------
@@ -125,8 +137,7 @@ def chatter(
         ``(N,)`` and the per-step largest change over the held joints ``(N,)``.
     """
     shield = Shield(robot)
-    nominal = JointPD(robot, _past_upper(robot), kp=200.0, kd=20.0)
-    traj = simulate(robot, shield.wrap(nominal), robot.neutral(), duration=duration)
+    traj = simulate(robot, shield.wrap(stiff_pd(robot, shield)), robot.neutral(), duration=duration)
     tau = traj.tau[:-1]
     d = np.abs(np.diff(tau, axis=0)) / robot.effort_limit
     t = traj.t[1:-1]

@@ -24,6 +24,7 @@ import json
 import math
 import multiprocessing
 import os
+import re
 import signal
 import sys
 import time
@@ -438,7 +439,9 @@ def _check_robot(spec: str) -> str | None:
     try:
         robot = _robot(spec)
     except Exception as exc:  # noqa: BLE001 - any loader failure is reported, not fatal
-        return f"load_error: {type(exc).__name__}: {exc}".replace("\n", " ")
+        # file names only: the report is shared, the machine's install paths are not
+        message = re.sub(r"(?:/[^/\s'\"]+)+/([^/\s'\"]+)", r"\1", str(exc))
+        return f"load_error: {type(exc).__name__}: {message}".replace("\n", " ")
     if not robot.limited.any():
         return "skipped: no limited joint"
     try:
