@@ -374,3 +374,87 @@ def test_soak_rollout_replays_identically() -> None:
     b = soak.run_rollout("panda", 3)
     assert a == b
     assert a.finite
+
+
+# ---------------------------------------------------------------------- every loadable arm
+def _loadable_arms() -> list[str]:
+    names = []
+    for name in js.EXAMPLE_ROBOTS:
+        try:
+            robot = js.Robot.load(name)
+        except js.JointShieldError:
+            continue  # so100: Pinocchio cannot lock its gripper (test_so100_lock_failure_is_a_load_error)
+        if robot.limited.any():  # double_pendulum has no limited joint
+            names.append(name)
+    return names
+
+
+ARMS = _loadable_arms()
+#: Arms whose URDF limits no 1 kHz torque loop can hold, with the measured reason.
+UNHOLDABLE = {
+    "finger_edu": "placeholder limits: 1000 N·m on 5e-3 kg·m² change a speed by 200 rad/s per period",
+    "talos_arm": "arm_left_1 effort (22 N·m) is below its gravity load (27.5 N·m); bang-bang + crosses by 0.037 rad",
+}
+#: Measured worst: 1.26 × v_max (tiago's torso, thrown by a recovering arm joint).
+VELOCITY_TOLERANCE = 1.3
+
+
+def test_the_arm_list_is_what_the_installed_models_give() -> None:
+    assert {"panda", "ur5", "ur10", "xarm7", "kinova"} <= set(ARMS)
+    assert "so100" not in ARMS and "double_pendulum" not in ARMS
+
+
+def _arm_param(name: str):
+    marks = [pytest.mark.xfail(strict=True, reason=UNHOLDABLE[name])] if name in UNHOLDABLE else []
+    return pytest.param(name, marks=marks, id=name)
+
+
+RECOVERY_FAILS = {
+    "finger_edu": UNHOLDABLE["finger_edu"],
+    "talos_arm": "recovering arm_left_2 (17.9 N·m) throws arm_left_6 to 2.5 v_max through the coupling",
+}
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(
+            n, marks=[pytest.mark.xfail(strict=True, reason=RECOVERY_FAILS[n])] if n in RECOVERY_FAILS else [], id=n
+        )
+        for n in ARMS
+    ],
+)
+def test_recovery_on_every_arm(name: str) -> None:
+    # Every limited joint, 0.05 rad beyond its upper or lower limit (alternating), a PD holding it
+    # there: back inside within 0.4 s (xarm7 joint2, against gravity, takes 0.33 s), or at the
+    # recovery speed (a quarter of v_max) plus 0.1 s on a slow joint (tiago's torso, 0.07 m/s).
+    robot = js.Robot.load(name)
+    shield = js.Shield(robot)
+    for k, i in enumerate(np.flatnonzero(robot.limited)):
+        side = "upper" if k % 2 == 0 else "lower"
+        bound = max(0.4, (0.05 + shield.parameters.margin[i]) / (0.25 * robot.velocity_limit[i]) + 0.1)
+        r = recovery.measure_recovery(
+            robot, robot.dof_names[i], side=side, past=0.05, duration=bound + 0.2, shield=shield
+        )
+        where = f"{name}/{robot.dof_names[i]} {side}"
+        assert r.finite, where
+        assert r.time_to_return <= bound, f"{where}: returned after {r.time_to_return} s"
+        assert r.stayed_inside, where
+        assert r.peak_effort_ratio <= 1.0 + 1e-12, where
+        assert r.peak_speed_ratio <= VELOCITY_TOLERANCE, (
+            f"{where}: {r.peak_speed_ratio:.3f} v_max at {r.peak_speed_joint}"
+        )
+
+
+@pytest.mark.parametrize("name", [_arm_param(n) for n in ARMS])
+def test_velocity_limits_on_every_arm(name: str) -> None:
+    # A stiff PD from 10 % of each range to past the upper limits, and bang-bang both ways:
+    # every speed within VELOCITY_TOLERANCE × v_max and the URDF limits held; unshielded, they are not.
+    robot = js.Robot.load(name)
+    out = faults.velocity_tolerance(robot, duration=1.0)
+    for run in ("pd", "bangbang+", "bangbang-"):
+        assert out[f"{run} speed"] <= VELOCITY_TOLERANCE, f"{name}/{run}: {out[f'{run} speed']:.3f} v_max"
+        assert out[f"{run} margin"] > 0.0, f"{name}/{run}: crossed by {-out[f'{run} margin']:.3g} rad"
+    bare = js.simulate(robot, js.BangBang(robot, 1.0), robot.neutral(), duration=1.0, stop_on_violation=True)
+    vmax = np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf)
+    assert bare.violated or np.max(np.abs(bare.v) / vmax) > VELOCITY_TOLERANCE
