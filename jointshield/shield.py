@@ -308,11 +308,6 @@ class Shield:
         self._neg_effort = -self._effort
         self._a_bound = a_bound
         self._vref = vref
-        # the reference speed toward a limit: the velocity limit, or what the band can stop
-        self._vtoward = np.minimum(vref, np.sqrt(2.0 * a_brake * b / band_factor))
-        self._brake_rows = np.flatnonzero(vref > self._vtoward)
-        self._a_brake = a_brake
-        self._band_factor = float(band_factor)
         self._v_recover = np.where(np.isfinite(vmax), 0.25 * vmax, np.sqrt(a_brake * b))
         vall = np.where((self._vmax > 0.0) & np.isfinite(self._vmax), self._vmax, np.inf)
         self._vcap_all = vall
@@ -427,35 +422,26 @@ class Shield:
         the remaining distance per control period; a negative (recovering) speed past the frozen
         depth. A speed already beyond the envelope keeps ``GOVERNOR_DECAY`` of its excess, never
         more than the half-distance cap. Without ``govern_velocity``, only the recovery bound.
-
-        :math:`v_{ref}` is the velocity limit, or the speed the band can stop,
-        :math:`\sqrt{2 a_{brake} b / \text{band\_factor}}`, when the band is too narrow for the
-        velocity limit (capped at 45 % of the range, or set by hand); such joints are also held,
-        everywhere, under the speed full braking stops within the remaining distance.
         """
         n = ql.size
-        bound = np.full(n, np.inf)
+        lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+        if f1 is None:
+            return lo, hi
+        toward = self._vref * np.sqrt(self._m_ref / (self._m_ref + f1 * f1))
+        out = sig >= SIGMA_MAX
+        hard = 0.5 * np.maximum(1.0 - sig, 0.0) * self._band / self.control_dt
+        if out.any():
+            excess = (sig - SIGMA_MAX) * self._band
+            rec = np.minimum(self._v_recover, excess * self._v_recover / (0.1 * self._band))
+            toward = np.where(out, -rec, toward)
+            hard = np.where(out, np.inf, hard)
         upper_side = ql > self._center
         speed_out = np.where(upper_side, vl, -vl)  # speed toward the near limit
-        if f1 is not None:
-            toward = self._vtoward * np.sqrt(self._m_ref / (self._m_ref + f1 * f1))
-            out = sig >= SIGMA_MAX
-            hard = 0.5 * np.maximum(1.0 - sig, 0.0) * self._band / self.control_dt
-            if out.any():
-                excess = (sig - SIGMA_MAX) * self._band
-                rec = np.minimum(self._v_recover, excess * self._v_recover / (0.1 * self._band))
-                toward = np.where(out, -rec, toward)
-                hard = np.where(out, np.inf, hard)
-            bound = np.minimum(_decayed(toward, speed_out, upper=True), hard)
-            if not self.govern_velocity:  # only the recovery of a joint past the frozen depth
-                bound = np.where(out, bound, np.inf)
-            elif self._banded:
-                bound = np.where(sig > 0.0, bound, np.inf)
-        if self.govern_velocity and self._brake_rows.size:
-            k = self._brake_rows
-            room = np.maximum(self._halfrange[k] - np.abs(ql[k] - self._center[k]), 0.0)
-            stop = np.sqrt(2.0 * self._a_brake[k] * room / self._band_factor)
-            bound[k] = np.minimum(bound[k], _decayed(stop, speed_out[k], upper=True))
+        bound = np.minimum(_decayed(toward, speed_out, upper=True), hard)
+        if not self.govern_velocity:  # only the recovery of a joint past the frozen depth
+            bound = np.where(out, bound, np.inf)
+        elif self._banded:
+            bound = np.where(sig > 0.0, bound, np.inf)
         hi = np.where(upper_side, bound, np.inf)
         lo = np.where(upper_side, -np.inf, -bound)
         return lo, hi
@@ -533,15 +519,13 @@ class Shield:
 
         Equals ``tau_nominal`` exactly wherever every shielded joint is outside its band and
         every speed stays below its velocity limit over the next control period (and
-        ``tau_nominal`` is within the effort limits). On a joint whose band is too narrow for
-        its velocity limit, the speed must also stay below what full braking stops in the
-        remaining distance.
+        ``tau_nominal`` is within the effort limits).
         """
         qa, va, ta = self._check(q, v, tau_nominal)
         assert ta is not None
         ql = qa[self._iq]
         sig = (np.abs(ql - self._center) - self._inner) / self._band
-        if self._banded and sig.max() <= 0.0 and not self._near_stop(ql, va):
+        if self._banded and sig.max() <= 0.0:
             tau_c = np.minimum(np.maximum(ta, self._neg_effort), self._effort) if self.clip else ta.copy()
             vr = self._vrows
             if not self.govern_velocity or not vr.size:
@@ -553,19 +537,6 @@ class Shield:
             if (np.abs(va[vr] + a[vr] * self.control_dt) <= self._vcap_all[vr]).all():
                 return tau_c
         return self._shielded(qa, va, ta, self._solve_fast)[0]
-
-    def _near_stop(self, ql: Array, v: Array) -> bool:
-        """Whether a joint whose band is too narrow for its velocity limit may, within the next
-        period, exceed the speed full braking stops in the remaining distance (see
-        :meth:`_envelope`); always ``False`` on the other joints.
-        """
-        k = self._brake_rows
-        if not (self.govern_velocity and k.size):
-            return False
-        room = np.maximum(self._halfrange[k] - np.abs(ql[k] - self._center[k]), 0.0)
-        stop = np.sqrt(2.0 * self._a_brake[k] * room / self._band_factor)
-        iv = self._iv[k]
-        return bool((np.abs(v[iv]) + self._a_bound[iv] * self.control_dt > stop).any())
 
     def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
         r"""Reference implementation of :meth:`torque` by dense linear algebra: builds

@@ -393,7 +393,7 @@ ARMS = _loadable_arms()
 #: Arms whose URDF limits no 1 kHz torque loop can hold, with the measured reason.
 UNHOLDABLE = {
     "finger_edu": "placeholder limits: 1000 N·m on 5e-3 kg·m² change a speed by 200 rad/s per period",
-    "talos_arm": "arm_left_1 effort (22 N·m) is below its gravity load (27.5 N·m); bang-bang + crosses by 0.037 rad",
+    "talos_arm": "arm_left_1 effort (22 N·m) is below its gravity load (27.5 N·m); bang-bang reaches 1.73 v_max",
 }
 #: Measured worst: 1.26 × v_max (tiago's torso, thrown by a recovering arm joint).
 VELOCITY_TOLERANCE = 1.3
@@ -409,21 +409,7 @@ def _arm_param(name: str):
     return pytest.param(name, marks=marks, id=name)
 
 
-RECOVERY_FAILS = {
-    "finger_edu": UNHOLDABLE["finger_edu"],
-    "talos_arm": "recovering arm_left_2 (17.9 N·m) throws arm_left_6 to 2.5 v_max through the coupling",
-}
-
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            n, marks=[pytest.mark.xfail(strict=True, reason=RECOVERY_FAILS[n])] if n in RECOVERY_FAILS else [], id=n
-        )
-        for n in ARMS
-    ],
-)
+@pytest.mark.parametrize("name", ARMS)
 def test_recovery_on_every_arm(name: str) -> None:
     # Every limited joint, 0.05 rad beyond its upper or lower limit (alternating), a PD holding it
     # there: back inside within 0.4 s (xarm7 joint2, against gravity, takes 0.33 s), or at the
