@@ -58,9 +58,7 @@ def zero_torque(robot: js.Robot):
 
 
 ALL = [pd_past_limits, velocity_limit_start, bang_bang, zero_torque]
-CASES = {name: ALL for name in ("planar3", "panda", "ur5", "ur10", "xarm7", "ur3", "so101", "baxter")}
-# z1 under 2 s of full-effort bang-bang still crosses (see the README's "Guarantees and limits").
-CASES["z1"] = [pd_past_limits, velocity_limit_start, zero_torque]
+CASES = {name: ALL for name in ("planar3", "panda", "ur5", "ur10", "xarm7", "ur3", "so101", "baxter", "z1", "kinova")}
 
 PARAMS = [(robot, scenario) for robot, scenarios in CASES.items() for scenario in scenarios]
 
