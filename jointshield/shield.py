@@ -125,8 +125,14 @@ def _soft_rows_lsq(A: Array, w: Array, bl: Array, bu: Array) -> Array:
     M[:n, :n] = np.eye(n)
     M[n:, :n] = sw[:, None] * A
     M[n:, n:] = -np.diag(sw)
-    lo = np.maximum(bl, -1e12)
-    hi = np.minimum(bu, 1e12)
+    lo = np.clip(bl, -1e12, 1e12)
+    hi = np.clip(bu, -1e12, 1e12)
+    # bounded least squares needs lo < hi: a fixed variable (zero effort) or a row pinned to one
+    # value gets a width of one part in 10¹²
+    mid = 0.5 * (lo + hi)
+    tight = hi - lo <= 1e-12 * np.maximum(1.0, np.abs(mid))
+    lo = np.where(tight, mid - 1e-12 * np.maximum(1.0, np.abs(mid)), lo)
+    hi = np.where(tight, mid + 1e-12 * np.maximum(1.0, np.abs(mid)), hi)
     res = lsq_linear(M, np.zeros(n + r), bounds=(lo, hi), method="bvls")
     return np.clip(np.asarray(res.x[:n], dtype=float), lo[:n], hi[:n])
 
@@ -164,7 +170,7 @@ class Shield:
         ``rate · (M_ii,max + f'²) · v``, the rate ramping smoothly from 0 at the band edge to
         this value. Default ``3 v_max / band``; 0 disables it.
     control_dt:
-        The control period [s] the shield runs at (sizes the default band and the governor).
+        The control period [s] the shield runs at (sizes the default band and the one-step envelope).
     clip:
         Saturate the nominal torque and the returned torque at the effort limits (default on).
     govern_velocity:

@@ -489,3 +489,15 @@ def test_filter_fallback_solves_the_same_problem_as_daqp() -> None:
         x, _, flag, _ = daqp.solve(H, np.zeros(n + r), Afull, bu, bl, np.zeros(n + r, dtype=np.int32))
         assert flag == 1
         np.testing.assert_allclose(_soft_rows_lsq(A, w, bl, bu), x[:n], atol=1e-6)
+
+
+def test_filter_fallback_accepts_pinned_variables_and_rows() -> None:
+    # A DoF without effort (its torque change fixed at zero) and a row whose bounds coincide.
+    from jointshield.shield import _soft_rows_lsq
+
+    A = np.array([[1.0, 0.5], [0.2, 1.0]])
+    bl = np.array([0.0, -1.0, 0.3, -np.inf])
+    bu = np.array([0.0, 1.0, 0.3, np.inf])
+    x = _soft_rows_lsq(A, np.array([1e6, 1e6]), bl, bu)
+    assert np.all(np.isfinite(x)) and abs(x[0]) < 1e-9
+    assert A[0] @ x == pytest.approx(0.3, abs=1e-4)  # the pinned row holds where the box allows it

@@ -17,7 +17,7 @@ a filtered controller ``(t, q, v) -> tau`` out, with ``last_nominal`` for the si
 - ``cbf_qp``: an exponential control barrier function per joint limit (relative degree 2),
   :math:`\ddot h + k_1 \dot h + k_0 h \ge 0` with :math:`h = u - q` and :math:`h = q - l`,
   :math:`\ddot q = M^{-1}(\tau - h(q, v))`, in a QP with the effort bounds, solved by
-  ``qpsolvers`` with ``daqp`` (optional extra ``bench``). Slack variables with a large weight
+  ``qpsolvers`` (optional extra ``bench``) with ``daqp``. Slack variables with a large weight
   keep it feasible when the effort cannot satisfy the barrier.
 - ``arcsin``: the paper's plain arcsin barrier (``Shield(barrier=Arcsin(), govern_velocity=False)``).
 - ``jointshield``: the default :class:`~jointshield.Shield`.
@@ -297,7 +297,7 @@ class CBFQP(Method):
 
 
 class ArcsinBarrier(Method):
-    """The paper's plain arcsin barrier without the speed governor."""
+    """The paper's plain arcsin barrier without the speed envelope (``govern_velocity=False``)."""
 
     name = "arcsin"
 

@@ -38,6 +38,10 @@ def versions() -> dict[str, str]:
             out[p] = importlib.metadata.version(p)
         except importlib.metadata.PackageNotFoundError:
             out[p] = "not installed"
+    if out.get("jointshield") == "not installed":  # run from a source tree
+        from .. import __version__
+
+        out["jointshield"] = f"{__version__} (source tree)"
     return out
 
 
