@@ -32,27 +32,34 @@ def _screenshot(html: Path, fragment: str, out: Path) -> np.ndarray:
     exe = _browser()
     if exe is None:
         pytest.skip(f"no Chromium executable found (looked for {', '.join(BROWSERS)}); install chromium")
-    with tempfile.TemporaryDirectory() as profile:
-        cmd = [
-            exe,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--use-gl=swiftshader",
-            "--enable-unsafe-swiftshader",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--no-first-run",
-            "--proxy-server=127.0.0.1:9",
-            "--proxy-bypass-list=<-loopback>",
-            f"--user-data-dir={profile}",
-            "--window-size=800,600",
-            f"--screenshot={out}",
-            "--virtual-time-budget=6000",
-            html.resolve().as_uri() + "#" + fragment,
-        ]
-        subprocess.run(cmd, capture_output=True, timeout=180, check=False)
+    # headless Chromium with swiftshader occasionally stalls on a loaded machine: one retry, fresh profile
+    for attempt in range(2):
+        with tempfile.TemporaryDirectory() as profile:
+            cmd = [
+                exe,
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--use-gl=swiftshader",
+                "--enable-unsafe-swiftshader",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+                "--proxy-server=127.0.0.1:9",
+                "--proxy-bypass-list=<-loopback>",
+                f"--user-data-dir={profile}",
+                "--window-size=800,600",
+                f"--screenshot={out}",
+                "--virtual-time-budget=6000",
+                html.resolve().as_uri() + "#" + fragment,
+            ]
+            try:
+                subprocess.run(cmd, capture_output=True, timeout=180, check=False)
+                break
+            except subprocess.TimeoutExpired:
+                if attempt == 1:
+                    raise
     assert out.is_file(), f"Chromium wrote no screenshot for {html.name}#{fragment}"
     return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
 
