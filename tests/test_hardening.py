@@ -376,6 +376,18 @@ def test_soak_rollout_replays_identically() -> None:
     assert a.finite
 
 
+def test_soak_fault_profiles() -> None:
+    # The envelope profile never draws a delay at 250 Hz; the wide one does; the same seed draws
+    # the same controller and start either way.
+    draws = {f: [soak.draw_rollout("ur5", s, f) for s in range(300)] for f in soak.FAULT_PROFILES}
+    assert not any(r.delay and r.control_dt != 1e-3 for r in draws["envelope"])
+    assert any(r.delay and r.control_dt != 1e-3 for r in draws["wide"])
+    for a, b in zip(draws["envelope"], draws["wide"], strict=True):
+        assert (a.controller, a.start_modes, a.mass_scale) == (b.controller, b.start_modes, b.mass_scale)
+    with pytest.raises(js.ConfigurationError, match="unknown fault profile 'harsh'; choose from"):
+        soak.draw_rollout("ur5", 0, "harsh")
+
+
 # ---------------------------------------------------------------------- every loadable arm
 def _loadable_arms() -> list[str]:
     names = []
