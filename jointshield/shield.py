@@ -21,7 +21,8 @@ the complete metric, which falls to zero at a limit, and at most half the remain
 per period). Otherwise the torque is the nearest one, in effort-normalised units, that keeps the
 effort limits and the envelope: a small quadratic program solved with DAQP, with the
 envelope as soft constraints (position rows weighted far above velocity rows), so it always
-has a solution.
+has a solution. A loop whose torque takes effect ``latency`` periods late is shielded at the
+state the model predicts for that moment (:meth:`Shield.predict`).
 
 Because :math:`J^\top J = \operatorname{diag}(f'^2)` is a configuration-dependent joint
 armature, the fast path is one :func:`pinocchio.aba` with ``model.armature`` raised by
@@ -79,8 +80,8 @@ class ShieldParameters:
     gravity_max:
         Largest :math:`|g_i(q)|` over sampled configurations [N·m].
     brake_acceleration:
-        :math:`(\\tau_{max} - g_{max}) / M_{ii,max}` [rad/s²]: the deceleration full effort
-        guarantees against gravity.
+        :math:`(\\tau_{max} - (1+e) g_{max}) / ((1+e) M_{ii,max})` [rad/s²], ``e`` the shield's
+        ``inertia_error``: the deceleration full effort guarantees against gravity.
     braking_distance:
         :math:`v_{max}^2 / (2 a_{brake})` [rad]: distance to stop from the velocity limit.
     band:
@@ -190,6 +191,17 @@ class Shield:
         joint in ``[lower + margin, upper − margin]``, so sensor noise, model error and delay
         smaller than the margin do not reach the URDF limit. Default ``min(0.01 rad, 2 % of the
         range)``; at most a quarter of the range.
+    inertia_error:
+        How much heavier than the model the plant's masses and inertias may be, as a fraction
+        (default 0; 0.2 for ±20 %). The braking deceleration, and so the default band, is that
+        of the heaviest such plant: :math:`(\tau_{max} - (1+e) g_{max}) / ((1+e) M_{ii,max})`.
+    latency:
+        Whole control periods between the state the shield reads and the moment its torque
+        takes effect (the loop's delay; default 0). With a latency the shield evaluates the
+        state the model predicts that many periods ahead under the torques already sent
+        (:meth:`predict`), so a late torque does not overshoot the envelope. The history of
+        sent torques lives in the controller :meth:`wrap` returns; a direct :meth:`torque`
+        call sees no prediction.
     samples:
         Number of random configurations used to bound inertia and gravity.
     seed:
@@ -210,6 +222,8 @@ class Shield:
         govern_velocity: bool = True,
         outside: Literal["recover", "raise"] = "recover",
         margin: ArrayLike | None = None,
+        inertia_error: float = 0.0,
+        latency: int = 0,
         samples: int = 256,
         seed: int = 0,
     ) -> None:
@@ -218,6 +232,7 @@ class Shield:
         control_dt = real_number(control_dt, "control_dt")
         gain = real_number(gain, "gain")
         band_factor = real_number(band_factor, "band_factor")
+        inertia_error = real_number(inertia_error, "inertia_error")
         for name, flag in (("clip", clip), ("govern_velocity", govern_velocity)):
             if not isinstance(flag, (bool, np.bool_)):
                 raise ConfigurationError(f"{name} must be True or False; got {flag!r}")
@@ -225,6 +240,8 @@ class Shield:
             raise ConfigurationError(f"samples must be a whole number; got {samples!r}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise ConfigurationError(f"seed must be a whole number; got {seed!r}")
+        if isinstance(latency, bool) or not isinstance(latency, (int, np.integer)) or latency < 0:
+            raise ConfigurationError(f"latency must be a whole number of control periods >= 0; got {latency!r}")
         if not np.isfinite(control_dt) or control_dt <= 0.0:
             raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
         if not np.isfinite(gain) or gain <= 0.0:
@@ -233,6 +250,8 @@ class Shield:
             raise ConfigurationError(
                 f"band_factor must be >= 1 (it multiplies the braking distance); got {band_factor!r}"
             )
+        if not np.isfinite(inertia_error) or not 0.0 <= inertia_error < 1.0:
+            raise ConfigurationError(f"inertia_error must be a fraction in [0, 1); got {inertia_error!r}")
         if outside not in ("recover", "raise"):
             raise ConfigurationError(f"outside must be 'recover' or 'raise'; got {outside!r}")
         if barrier is not None and not isinstance(barrier, Barrier):
@@ -247,6 +266,7 @@ class Shield:
         self.govern_velocity = bool(govern_velocity)
         self.outside = outside
         self.gain = float(gain)
+        self.latency = int(latency)
         self._model = pin.Model(robot.model)
         self._data = self._model.createData()
         self._armature0 = np.array(self._model.armature, dtype=float)
@@ -271,8 +291,10 @@ class Shield:
         rng = np.random.default_rng(seed)
         m_all, g_all, a_bound = self._bounds(rng, samples)
         m_max, g_max = m_all[lim], g_all[lim]
-        # the braking deceleration (τ_max − g_max)/M_ii,max, at least 5 % of τ_max/M_ii,max
-        a_brake = np.maximum(self._effort[lim] - g_max, 0.05 * self._effort[lim]) / m_max
+        # the braking deceleration (τ_max − g_max)/M_ii,max of the heaviest plant allowed for,
+        # at least 5 % of τ_max/M_ii,max
+        heavy = 1.0 + float(inertia_error)
+        a_brake = np.maximum(self._effort[lim] - heavy * g_max, 0.05 * self._effort[lim]) / (heavy * m_max)
         vmax = self._vmax[lim]
         vmax = np.where((vmax > 0.0) & np.isfinite(vmax), vmax, np.inf)
         rng_w = self._up - self._lo
@@ -310,11 +332,16 @@ class Shield:
             damping=self._scatter(d),
             margin=self._scatter(mg),
         )
+        self._a_brake = a_brake
         self._tmp_arm = self._armature0.copy()
         self._neg_effort = -self._effort
         self._a_bound = a_bound
         self._vref = vref
         self._v_recover = np.where(np.isfinite(vmax), 0.25 * vmax, np.sqrt(a_brake * b))
+        # the recovery speed ramps up over the margin, so a joint past its URDF limit is driven
+        # back at the full recovery speed; over at least 4 periods at that speed, so the ramp's
+        # gain stays below a quarter per period (a joint with placeholder limits of 1000 rad/s)
+        self._rec_ramp = np.maximum(np.where(mg > 0.0, mg, 0.1 * b), 4.0 * self._v_recover * self.control_dt)
         vall = np.where((self._vmax > 0.0) & np.isfinite(self._vmax), self._vmax, np.inf)
         self._vcap_all = vall
         self._vrows = np.flatnonzero(np.isfinite(vall))
@@ -426,8 +453,10 @@ class Shield:
         position limits (``∓inf`` where none applies): toward the near limit, the reference
         speed measured in the complete metric, :math:`v_{ref}\sqrt{m/(m + f'^2)}`, at most half
         the remaining distance per control period; a negative (recovering) speed past the frozen
-        depth. A speed already beyond the envelope keeps ``GOVERNOR_DECAY`` of its excess, never
-        more than the half-distance cap. Without ``govern_velocity``, only the recovery bound.
+        depth, ramping up over the margin, that a joint already coming back reaches at no more
+        than its braking deceleration. A speed already beyond the envelope keeps
+        ``GOVERNOR_DECAY`` of its excess, never more than the half-distance cap. Without
+        ``govern_velocity``, only the recovery bound.
         """
         n = ql.size
         lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
@@ -438,12 +467,15 @@ class Shield:
         hard = 0.5 * np.maximum(1.0 - sig, 0.0) * self._band / self.control_dt
         if out.any():
             excess = (sig - SIGMA_MAX) * self._band
-            rec = np.minimum(self._v_recover, excess * self._v_recover / (0.1 * self._band))
+            rec = np.minimum(self._v_recover, excess * self._v_recover / self._rec_ramp)
             toward = np.where(out, -rec, toward)
             hard = np.where(out, np.inf, hard)
         upper_side = ql > self._center
         speed_out = np.where(upper_side, vl, -vl)  # speed toward the near limit
         bound = np.minimum(_decayed(toward, speed_out, upper=True), hard)
+        if out.any():  # a joint already coming back gathers its recovery speed at most at a_brake
+            gather = out & (speed_out <= 0.0)
+            bound = np.where(gather, np.maximum(bound, speed_out - self._a_brake * self.control_dt), bound)
         if not self.govern_velocity:  # only the recovery of a joint past the frozen depth
             bound = np.where(out, bound, np.inf)
         elif self._banded:
@@ -661,6 +693,25 @@ class Shield:
         out[self._iv] = self.depth(q) > 0.0
         return out
 
+    def predict(self, q: ArrayLike, v: ArrayLike, sent: ArrayLike) -> tuple[Array, Array]:
+        r"""The state after the torques ``sent`` (``(k, nv)``, oldest first), each held for one
+        control period, by the model: per period one :func:`pinocchio.aba` and
+        :math:`v^+ = v + \ddot q\,\Delta t`, :math:`q^+ = q \oplus (v + \tfrac12 \ddot q\,\Delta t)\,\Delta t`.
+        Returns ``(q, v)``, new arrays.
+        """
+        qa, va, _ = self._check(q, v)
+        taus = real_array(sent, "sent", InvalidInputError)
+        if taus.size and (taus.ndim != 2 or taus.shape[1] != self.robot.nv):
+            raise InvalidInputError(f"sent must have shape (k, {self.robot.nv}); got {taus.shape}")
+        dt = self.control_dt
+        for tau in taus.reshape(-1, self.robot.nv):
+            if not np.all(np.isfinite(tau)):
+                raise InvalidInputError(f"sent has non-finite entries: {tau.tolist()}")
+            a = pin.aba(self._model, self._data, qa, va, tau)
+            qa = pin.integrate(self._model, qa, (va + 0.5 * dt * a) * dt)
+            va = va + dt * a
+        return np.array(qa, dtype=float), np.array(va, dtype=float)
+
     def wrap(self, controller: Controller) -> ShieldedController:
         """Return ``controller`` shielded: a callable ``(t, q, v) -> tau`` of shape ``(nv,)``."""
         if not callable(controller):
@@ -674,14 +725,35 @@ class Shield:
 class ShieldedController:
     """A nominal controller behind a :class:`Shield`; ``last_nominal`` holds the nominal
     torque of the latest call.
+
+    The nominal controller sees the state as measured. With ``shield.latency = k`` the shield
+    sees the state :meth:`Shield.predict` gives from it under the last ``k`` torques this
+    controller returned. On the first call (or the first after :meth:`reset`) it sees the state
+    as measured, and the torque it returns is taken to be the one in flight.
     """
 
     def __init__(self, shield: Shield, nominal: Controller) -> None:
         self.shield = shield
         self.nominal = nominal
         self.last_nominal: Array = np.zeros(shield.robot.nv)
+        self._sent: list[Array] = []
+
+    def reset(self) -> None:
+        """Forget the torques sent so far (call before a new run with a latency)."""
+        self._sent.clear()
 
     def __call__(self, t: float, q: Array, v: Array) -> Array:
-        tau_nom = self.shield._vec(self.nominal(t, q, v), self.shield.robot.nv, "nominal controller output")
+        shield = self.shield
+        tau_nom = shield._vec(self.nominal(t, q, v), shield.robot.nv, "nominal controller output")
         self.last_nominal = tau_nom
-        return self.shield.torque(q, v, tau_nom)
+        if not shield.latency:
+            return shield.torque(q, v, tau_nom)
+        sent = self._sent
+        if sent:
+            tau = shield.torque(*shield.predict(q, v, np.array(sent)), tau_nom)
+            sent.append(tau.copy())
+            del sent[: -shield.latency]
+        else:  # the first call: no torque sent yet, the one returned is taken to be in flight too
+            tau = shield.torque(q, v, tau_nom)
+            sent.extend(tau.copy() for _ in range(shield.latency))
+        return tau

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -296,6 +297,21 @@ def test_recovery_from_five_percent_of_the_range() -> None:
     assert r.stayed_inside and r.time_to_return < 0.1 and r.peak_effort_ratio <= 1.0 + 1e-12
 
 
+def test_a_joint_past_its_urdf_limit_returns_at_the_full_recovery_speed() -> None:
+    # The recovery speed (a quarter of v_max) ramps down only inside the margin, not over a
+    # tenth of the band (83 mm on panda_joint2), so the joint is not slow while still past the limit.
+    robot = js.Robot.load("panda")
+    i = robot.dof_index("panda_joint2")
+    q0 = robot.neutral()
+    q0[robot.q_index[i]] = robot.upper[i] + 0.05
+    shield = js.Shield(robot)
+    traj = js.simulate(robot, shield.wrap(js.JointPD(robot, q0, kp=100.0, kd=20.0)), q0, duration=0.2)
+    past = (traj.margin[:, i] < -1e-3) & (traj.t > 0.03)
+    assert past.sum() >= 10
+    assert np.all(-traj.v[past, i] >= 0.9 * 0.25 * robot.velocity_limit[i]), traj.v[past, i].max()
+    assert traj.margin[-1, i] > 0.0
+
+
 def test_recovery_rejects_an_unlimited_joint() -> None:
     robot = js.Robot.load("kinova")
     free = [n for n, lim in zip(robot.dof_names, robot.limited, strict=True) if not lim][0]
@@ -353,6 +369,30 @@ def test_plant_inertias_off_by_20_percent_cross_by_less_than_1e_4_rad() -> None:
         assert run.min_margin > -1e-4, run
 
 
+def test_a_shield_told_the_inertia_error_holds_a_heavier_plant() -> None:
+    # Soak rollout panda 686: random torques up to 3 × effort on a plant 20 % heavier than the
+    # model; panda_joint2 carries a gravity load of 64 % of its effort, and the default band's
+    # braking room is not enough for the heavier arm. The band sized for inertia_error=0.2 is.
+    ro = soak.draw_rollout("panda", 686)
+    assert (ro.mass_scale, ro.delay, ro.disturbance, ro.q_noise, ro.v_noise) == (1.2, 0, 0.0, 0.0, 0.0)
+    assert soak.run_rollout("panda", 686, shield_kind="default").violation_depth > 0.01
+    assert soak.run_rollout("panda", 686).violation_depth == 0.0
+
+
+def test_inertia_error_sizes_the_braking_for_the_heaviest_plant() -> None:
+    robot = js.Robot.load("ur10")
+    exact = js.Shield(robot).parameters
+    heavy = js.Shield(robot, inertia_error=0.2).parameters
+    lim = robot.limited
+    tau = robot.effort_limit[lim]
+    expected = np.maximum(tau - 1.2 * exact.gravity_max[lim], 0.05 * tau) / (1.2 * exact.inertia_max[lim])
+    np.testing.assert_allclose(heavy.brake_acceleration[lim], expected, rtol=1e-12)
+    assert np.all(heavy.band[lim] >= exact.band[lim]) and np.any(heavy.band[lim] > exact.band[lim])
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(js.ConfigurationError, match="inertia_error must be a fraction in"):
+            js.Shield(robot, inertia_error=bad)
+
+
 def test_limits_hold_with_sensor_noise_and_250_hz() -> None:
     robot = js.Robot.load("ur5")
     for fault, level in (("q_noise", 1e-3), ("v_noise", 1e-2), ("dt", 4e-3), ("delay", 1)):
@@ -376,6 +416,16 @@ def test_soak_rollout_replays_identically() -> None:
     assert a.finite
 
 
+def test_soak_counts_crossings_after_the_shield_holds_every_joint() -> None:
+    held = np.array([0.01, 0.01])
+    # joint 0 starts on its limit and is pushed 2 mm out; both are inside by step 3; joint 1 crosses by 3 mm
+    margin = np.array([[0.0, 0.02], [-0.002, 0.02], [0.004, 0.02], [0.006, 0.02], [0.006, -0.003], [0.01, 0.0]])
+    assert soak.crossings(margin, held) == (0.003, 0.002)
+    # a start beyond a limit is no excursion; a run that never gets every joint in is a violation
+    assert soak.crossings(np.array([[-0.05, 0.02], [-0.01, 0.02], [0.006, 0.02]]), held) == (0.0, 0.0)
+    assert soak.crossings(np.array([[-0.05, 0.02], [0.004, 0.02]]), held) == (math.inf, 0.0)
+
+
 def test_soak_fault_profiles() -> None:
     # The envelope profile never draws a delay at 250 Hz; the wide one does; the same seed draws
     # the same controller and start either way.
@@ -386,6 +436,8 @@ def test_soak_fault_profiles() -> None:
         assert (a.controller, a.start_modes, a.mass_scale) == (b.controller, b.start_modes, b.mass_scale)
     with pytest.raises(js.ConfigurationError, match="unknown fault profile 'harsh'; choose from"):
         soak.draw_rollout("ur5", 0, "harsh")
+    with pytest.raises(js.ConfigurationError, match="unknown shield 'naive'; choose from"):
+        soak.draw_rollout("ur5", 0, "envelope", "naive")
 
 
 # ---------------------------------------------------------------------- every loadable arm

@@ -9,6 +9,7 @@ import pinocchio as pin
 import pytest
 
 import jointshield as js
+from jointshield.bench import faults
 
 ROBOTS = ["panda", "ur5", "planar3"]
 
@@ -420,6 +421,71 @@ def test_wrap_returns_shield_torque_and_records_nominal() -> None:
     out = wrapped(0.0, q, v)
     np.testing.assert_array_equal(wrapped.last_nominal, pd(0.0, q, v))
     np.testing.assert_array_equal(out, shield.torque(q, v, pd(0.0, q, v)))
+
+
+def test_predict_matches_the_simulated_plant() -> None:
+    # The model's prediction under two held torques against the simulator's RK4 plant.
+    r = robot("panda")
+    shield = js.Shield(r, latency=2)
+    rng = np.random.default_rng(3)
+    q0 = r.random_configuration(rng, margin=0.3)
+    v0 = rng.uniform(-0.5, 0.5, r.nv)
+    sent = rng.uniform(-0.5, 0.5, (2, r.nv)) * r.effort_limit
+    q_in, v_in, sent_in = q0.copy(), v0.copy(), sent.copy()
+    qp, vp = shield.predict(q0, v0, sent)
+    steps = iter(sent)
+    traj = js.simulate(r, lambda t, q, v: next(steps), q0, v0, duration=2e-3, control_dt=1e-3, integrator="rk4")
+    dv = np.abs(traj.v[-1] - v0).max()
+    assert dv > 0.3  # the torques matter
+    assert np.abs(vp - traj.v[-1]).max() < 0.01 * dv
+    assert np.abs(pin.difference(r.model, traj.q[-1], qp)).max() < 1e-6
+    swapped = shield.predict(q0, v0, sent[::-1])[0]
+    err = np.abs(pin.difference(r.model, traj.q[-1], qp)).max()
+    assert np.abs(pin.difference(r.model, traj.q[-1], swapped)).max() > 10 * err  # the order matters
+    np.testing.assert_array_equal(shield.predict(q0, v0, np.zeros((0, r.nv)))[1], v0)
+    for a, b in ((q0, q_in), (v0, v_in), (sent, sent_in)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(js.InvalidInputError, match="sent has non-finite entries"):
+        shield.predict(q0, v0, np.full((1, r.nv), np.nan))
+    with pytest.raises(js.InvalidInputError, match=r"sent must have shape \(k, 7\); got \(3,\)"):
+        shield.predict(q0, v0, np.zeros(3))
+
+
+@pytest.mark.parametrize("latency", [-1, 1.5, True, "2"])
+def test_latency_must_be_a_whole_number(latency: object) -> None:
+    with pytest.raises(js.ConfigurationError, match="latency must be a whole number of control periods >= 0"):
+        js.Shield(robot("panda"), latency=latency)  # type: ignore[arg-type]
+
+
+def test_latency_stays_transparent_away_from_the_limits() -> None:
+    r = robot("panda")
+    shield = js.Shield(r, latency=1)
+    traj = js.simulate(r, shield.wrap(js.GravityCompensation(r)), r.neutral(), duration=0.2, delay=1)
+    assert not shield.in_band(traj.q[-1]).any()
+    np.testing.assert_array_equal(traj.tau, traj.tau_nominal)
+
+
+def test_telling_the_shield_its_latency_holds_where_a_late_torque_crosses() -> None:
+    # A PD pushing past every limit with two periods of delay: xarm7 crosses by 0.15 rad untold.
+    r = robot("xarm7")
+    untold = faults.fault_run(r, "delay", 2, duration=1.0)
+    told = faults.fault_run(r, "delay", 2, duration=1.0, latency=2)
+    assert untold.min_margin < 0.0, untold
+    assert told.min_margin > 0.0, told
+
+
+def test_reset_forgets_the_torques_sent() -> None:
+    r = robot("panda")
+    shield = js.Shield(r, latency=1)
+    wrapped = shield.wrap(js.BangBang(r, 1.0))
+    q0 = r.neutral()
+    q0[r.q_index[r.limited]] = r.upper[r.limited] - 0.02  # every joint in its band
+    first = js.simulate(r, wrapped, q0, duration=0.05, delay=1)
+    stale = js.simulate(r, wrapped, q0, duration=0.05, delay=1)
+    wrapped.reset()
+    again = js.simulate(r, wrapped, q0, duration=0.05, delay=1)
+    np.testing.assert_array_equal(again.tau, first.tau)
+    assert not np.array_equal(stale.tau[0], first.tau[0])
 
 
 def test_parameters_are_consistent() -> None:

@@ -34,7 +34,7 @@ def _screenshot(html: Path, fragment: str, out: Path) -> np.ndarray:
         pytest.skip(f"no Chromium executable found (looked for {', '.join(BROWSERS)}); install chromium")
     # headless Chromium with swiftshader occasionally stalls on a loaded machine: one retry, fresh profile
     for attempt in range(2):
-        with tempfile.TemporaryDirectory() as profile:
+        with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:  # a killed Chromium leaves files
             cmd = [
                 exe,
                 "--headless",

@@ -7,7 +7,8 @@ Run ``python -m jointshield.bench.faults velocity|faults|chatter [--robots panda
   from the lower limits to 0.3 rad past the upper limits (``kp`` 2000 N·m/rad), and bang-bang.
 * ``faults``: the smallest margin to a limit [rad] (negative: violated) of a joint PD pushing
   0.3 rad past the upper limits, with one fault at a time: plant inertias scaled, Gaussian noise
-  on q or v, whole control periods of delay, a 250 Hz loop.
+  on q or v, whole control periods of delay (with the shield told of it, ``latency``, and not),
+  a 250 Hz loop.
 * ``chatter``: a joint PD (gains scaled by each joint's inertia, :func:`stiff_pd`) holding every
   joint 0.3 rad past its upper limit; after the approach transient (``--settle`` s) the largest
   per-step change of the shield's torque as a share of the effort limit.
@@ -80,7 +81,9 @@ class FaultRun:
     worst_joint: str
 
 
-def fault_run(robot: Robot, fault: str, level: float, *, duration: float = 2.0, seed: int = 0) -> FaultRun:
+def fault_run(
+    robot: Robot, fault: str, level: float, *, duration: float = 2.0, seed: int = 0, **shield_options: object
+) -> FaultRun:
     """Run a joint PD pushing 0.3 rad past every upper limit (``kp`` 200) with one fault.
 
     Parameters
@@ -89,11 +92,14 @@ def fault_run(robot: Robot, fault: str, level: float, *, duration: float = 2.0, 
         ``"none"``, ``"mass"`` (plant masses and inertias × ``level``), ``"q_noise"`` /
         ``"v_noise"`` (standard deviation ``level`` [rad], [rad/s]), ``"delay"`` (``level``
         control periods) or ``"dt"`` (control period ``level`` [s] for the shield and the loop).
+    shield_options:
+        Passed to :class:`~jointshield.Shield` (``latency=`` to tell it of the delay,
+        ``inertia_error=`` of the inertia error).
     """
     if fault not in FAULTS:
         raise ConfigurationError(f"fault must be one of {', '.join(FAULTS)}; got {fault!r}")
     dt = level if fault == "dt" else 1e-3
-    shield = Shield(robot, control_dt=dt)
+    shield = Shield(robot, control_dt=dt, **shield_options)  # type: ignore[arg-type]
     nominal = JointPD(robot, _past_upper(robot), kp=200.0, kd=20.0)
     kwargs: dict[str, object] = {}
     if fault == "mass":
@@ -184,6 +190,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "q_noise": [1e-4, 3e-4, 1e-3, 3e-3],
             "v_noise": [1e-3, 1e-2, 3e-2, 1e-1],
             "delay": [1, 2, 3],
+            "delay, latency told": [1, 2, 3],
+            "mass, inertia_error 0.2 told": [0.8, 1.2],
             "dt": [2e-3, 4e-3],
         }
         if args.wide:
@@ -193,7 +201,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         for r in robots:
             for fault, lv in levels.items():
                 for level in lv:
-                    f = fault_run(r, fault, level)
+                    if fault.startswith("delay,"):
+                        f = fault_run(r, "delay", level, latency=int(level))
+                    elif fault.startswith("mass,"):
+                        f = fault_run(r, "mass", level, inertia_error=0.2)
+                    else:
+                        f = fault_run(r, fault, level)
                     print(f"| {r.name} | {fault} | {level:g} | {f.min_margin:.2e} | {f.peak_speed_ratio:.3f} | "
                           f"{f.worst_joint} |", flush=True)  # fmt: skip
     else:

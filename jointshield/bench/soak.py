@@ -1,8 +1,8 @@
-"""Soak test: randomised adversarial rollouts of the default shield per arm.
+"""Soak test: randomised adversarial rollouts of the shield per arm.
 
 Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 10000 --jobs N --seed S``;
 replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it, with the same
-``--faults``).
+``--faults`` and ``--shield``).
 
 Each rollout (0.3–1 s) draws from its own seed: a start with every limited joint inside, near
 (in its band), exactly on, or beyond (up to 0.05 rad) a limit, and a random speed up to
@@ -15,16 +15,24 @@ and combined. Two fault profiles (``--faults``):
 ``envelope`` (default): the faults the shield is documented to hold under, all at once: Gaussian
 noise on q up to 1e-3 rad and on v up to 1e-2 rad/s, one control period of delay at 1 kHz, a
 250 Hz loop (without delay), a plant whose inertias are off by ±20 %, and a disturbance torque
-added after the shield of up to 10 % of the effort limit, or of the torque that changes the
-joint's speed by 5 % of its velocity limit in one period, whichever is smaller (a light wrist
-without its rotor inertia in the URDF is thrown by far less than 10 % of its effort).
+added after the shield of up to 10 % of each effort limit, scaled down where needed so that it
+changes no joint's speed by more than 5 % of its velocity limit in one period (through the
+plant's inverse inertia, coupling included: a light wrist without its rotor inertia in the URDF
+is thrown by far less than 10 % of a shoulder's effort).
+
+The shield (``--shield told``, the default) is the default one told what a user of such a loop
+knows: its delay (``latency``) and the bound of the inertia error (``inertia_error=0.2``);
+``--shield default`` runs ``Shield(robot, control_dt=…)`` as it comes.
 
 ``wide``: the same faults without those restrictions (delay at 250 Hz, the disturbance at up
-to 10 % of effort on every joint), to find where the guarantee ends.
+to 10 % of effort on every joint, not scaled), to find where the guarantee ends.
 
-A rollout *violates* when a limited joint is outside its limits after every joint has been
-inside (a start beyond a limit is not a violation until the shield has brought it back), or
-when it never comes back. It is *non-finite* when the shield returns a NaN/inf torque or raises.
+A rollout *violates* when a limited joint is outside its URDF limits after every joint has been
+inside the range the shield holds (at least half its ``margin`` inside the URDF limits), or when
+that never happens. A joint that starts beyond that range, on a URDF limit or past it, is not a
+violation until the shield has brought it back, but a joint that starts inside its URDF limits
+and is pushed past them before that moment is a *start excursion*, counted and reported apart.
+It is *non-finite* when the shield returns a NaN/inf torque or raises.
 """
 
 from __future__ import annotations
@@ -46,10 +54,14 @@ from ..robot import Robot
 from ..shield import Shield
 from ..simulation import simulate
 
-__all__ = ["Rollout", "RolloutResult", "draw_rollout", "main", "run_rollout", "scaled_plant"]
+__all__ = ["Rollout", "RolloutResult", "crossings", "draw_rollout", "main", "run_rollout", "scaled_plant"]
 
 CONTROLLERS = ("pd_past", "bangbang", "random", "gravity")
 FAULT_PROFILES = ("envelope", "wide")
+#: ``told``: the shield is told the loop's delay and the inertia error; ``default``: ``Shield(robot)``.
+SHIELD_KINDS = ("told", "default")
+#: The inertia error the soak's plants are drawn within, and the shield is told of.
+INERTIA_ERROR = 0.2
 
 
 @dataclass(frozen=True)
@@ -59,6 +71,7 @@ class Rollout:
     robot: str
     seed: int
     faults: str
+    shield: str
     duration: float
     control_dt: float
     controller: str
@@ -78,8 +91,8 @@ class RolloutResult:
     Attributes
     ----------
     violation_depth:
-        Deepest excursion past a limit after the first time every joint was inside [rad]
-        (0 when none; ``inf`` when the arm never came back inside).
+        Deepest excursion past a URDF limit after the first time every joint was inside the
+        shield's range [rad] (0 when none; ``inf`` when that never happened).
     peak_effort_ratio:
         Largest ``|τ|/effort`` of the shield's torque.
     peak_speed_ratio:
@@ -88,6 +101,9 @@ class RolloutResult:
         Every shield torque was finite and no exception was raised.
     error:
         The exception message when one was raised.
+    start_excursion:
+        Before that time, the deepest excursion past a URDF limit of a joint that started inside
+        its URDF limits [rad] (0 when none).
     """
 
     rollout: Rollout
@@ -96,6 +112,7 @@ class RolloutResult:
     peak_speed_ratio: float
     finite: bool
     error: str = ""
+    start_excursion: float = 0.0
 
 
 def scaled_plant(robot: Robot, scale: float) -> Robot:
@@ -113,17 +130,10 @@ def _robot(name: str) -> Robot:
 
 
 @cache
-def _shield(name: str, control_dt: float) -> Shield:
-    return Shield(_robot(name), control_dt=control_dt)
-
-
-@cache
-def _inertia_max(name: str) -> np.ndarray:
-    """Largest diagonal entry of M(q) per DoF over 64 sampled configurations [kg·m²]."""
-    r = _robot(name)
-    data = r.model.createData()
-    rng = np.random.default_rng(0)
-    return np.max([np.diag(pin.crba(r.model, data, r.random_configuration(rng))) for _ in range(64)], axis=0)
+def _shield(name: str, control_dt: float, latency: int, kind: str) -> Shield:
+    if kind == "default":
+        return Shield(_robot(name), control_dt=control_dt)
+    return Shield(_robot(name), control_dt=control_dt, latency=latency, inertia_error=INERTIA_ERROR)
 
 
 @cache
@@ -131,10 +141,14 @@ def _plant(name: str, scale: float) -> Robot:
     return scaled_plant(_robot(name), scale)
 
 
-def draw_rollout(robot: str, seed: int, faults: str = "envelope") -> Rollout:
-    """Draw the settings of rollout ``seed`` on ``robot`` under the fault profile ``faults``."""
+def draw_rollout(robot: str, seed: int, faults: str = "envelope", shield: str = "told") -> Rollout:
+    """Draw the settings of rollout ``seed`` on ``robot`` under the fault profile ``faults``, for
+    the shield ``shield`` (one of :data:`SHIELD_KINDS`).
+    """
     if faults not in FAULT_PROFILES:
         raise ConfigurationError(f"unknown fault profile {faults!r}; choose from {list(FAULT_PROFILES)}")
+    if shield not in SHIELD_KINDS:
+        raise ConfigurationError(f"unknown shield {shield!r}; choose from {list(SHIELD_KINDS)}")
     rng = np.random.default_rng(seed)
     r = _robot(robot)
     n = int(r.limited.sum())
@@ -145,6 +159,7 @@ def draw_rollout(robot: str, seed: int, faults: str = "envelope") -> Rollout:
         robot=robot,
         seed=seed,
         faults=faults,
+        shield=shield,
         duration=duration,
         control_dt=control_dt,
         controller=str(rng.choice(CONTROLLERS, p=[0.4, 0.2, 0.3, 0.1])),
@@ -153,7 +168,7 @@ def draw_rollout(robot: str, seed: int, faults: str = "envelope") -> Rollout:
         q_noise=float(rng.uniform(0.0, 1e-3)) if rng.random() < 0.3 else 0.0,
         v_noise=float(rng.uniform(0.0, 1e-2)) if rng.random() < 0.3 else 0.0,
         delay=int(rng.random() < 0.2 and (faults == "wide" or control_dt == 1e-3)),
-        mass_scale=float(rng.choice([0.8, 1.0, 1.2], p=[0.15, 0.7, 0.15])),
+        mass_scale=float(rng.choice([1.0 - INERTIA_ERROR, 1.0, 1.0 + INERTIA_ERROR], p=[0.15, 0.7, 0.15])),
         disturbance=float(rng.uniform(0.0, 0.1)) if rng.random() < 0.2 else 0.0,
     )
 
@@ -196,11 +211,26 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
     return q, v
 
 
-def run_rollout(robot: str, seed: int, faults: str = "envelope") -> RolloutResult:
+def crossings(margin: np.ndarray, held: np.ndarray) -> tuple[float, float]:
+    """``(violation depth, start excursion)`` [rad] of a run from its margins to the URDF limits
+    ``(N, n)`` (negative: past a limit) and the shield's margin per joint ``(n,)``: the deepest
+    crossing after the first sample with every joint at least half its ``held`` margin inside
+    (``inf`` when there is none), and before it, the deepest crossing of a joint that started
+    inside its limits.
+    """
+    inside = np.asarray((margin >= 0.5 * held).all(axis=1))
+    k = int(np.argmax(inside)) if inside.any() else inside.size
+    depth = float(max(0.0, -margin[k:].min())) if k < inside.size else math.inf
+    started_in = margin[0] >= 0.0
+    excursion = float(max(0.0, -margin[:k, started_in].min())) if k and started_in.any() else 0.0
+    return depth, excursion
+
+
+def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: str = "told") -> RolloutResult:
     """Run rollout ``seed`` on ``robot`` (deterministic: the same seed replays the same run)."""
-    ro = draw_rollout(robot, seed, faults)
+    ro = draw_rollout(robot, seed, faults, shield_kind)
     r = _robot(robot)
-    shield = _shield(robot, ro.control_dt)
+    shield = _shield(robot, ro.control_dt, ro.delay, ro.shield)
     rng = np.random.default_rng([seed, 1])
     q0, v0 = _start(r, shield, ro, rng)
     effort = np.asarray(r.effort_limit, dtype=float)
@@ -227,20 +257,26 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope") -> RolloutResul
         nominal = random_torque
 
     scale = ro.disturbance * effort
-    if ro.faults == "envelope":
-        vmax_d = np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
-        scale = np.minimum(scale, 0.05 * vmax_d * _inertia_max(robot) / ro.control_dt)
     dist = rng.normal(0.0, 1.0, (int(round(ro.duration / ro.control_dt)) + 2, r.nv)) * scale
     dist = np.clip(dist, -scale, scale)
     shielded = shield.wrap(nominal)
     outputs: list[np.ndarray] = []
+    plant = _plant(robot, ro.mass_scale) if ro.mass_scale != 1.0 else None
+    pmodel = (plant or r).model
+    pdata = pmodel.createData()
+    dv_max = 0.05 * np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
 
     def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         tau = shielded(t, q, v)
         outputs.append(tau)
-        return tau + dist[int(round(t / ro.control_dt))]
+        d = dist[int(round(t / ro.control_dt))]
+        if ro.faults == "envelope" and ro.disturbance > 0.0:
+            # no joint's speed changes by more than 5 % of its velocity limit in one period
+            minv = pin.computeMinverse(pmodel, pdata, q)
+            dv = np.abs((np.triu(minv) + np.triu(minv, 1).T) @ d) * ro.control_dt
+            d = d * min(1.0, float(np.min(dv_max / np.maximum(dv, 1e-300))))
+        return tau + d
 
-    plant = _plant(robot, ro.mass_scale) if ro.mass_scale != 1.0 else None
     try:
         traj = simulate(r, controller, q0, v0, duration=ro.duration, control_dt=ro.control_dt, plant=plant,
                         q_noise=ro.q_noise, v_noise=ro.v_noise, delay=ro.delay, seed=seed)  # fmt: skip
@@ -248,13 +284,7 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope") -> RolloutResul
         return RolloutResult(ro, math.nan, math.nan, math.nan, False, f"{type(exc).__name__}: {exc}")
     taus = np.array(outputs)
     finite = bool(np.isfinite(taus).all())
-    margin = traj.margin[:, lim]
-    inside = (margin >= 0.0).all(axis=1)
-    if not inside.any():
-        depth = math.inf
-    else:
-        k = int(np.argmax(inside))
-        depth = float(max(0.0, -margin[k:].min()))
+    depth, excursion = crossings(traj.margin[:, lim], shield.parameters.margin[lim])
     vmax = np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
     skip = int(round(0.05 / ro.control_dt))
     speed = np.abs(traj.v[skip:, lim]) / vmax[lim]
@@ -264,10 +294,11 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope") -> RolloutResul
         peak_effort_ratio=float(np.max(np.abs(taus) / effort)) if finite else math.inf,
         peak_speed_ratio=float(speed.max()) if speed.size else 0.0,
         finite=finite,
+        start_excursion=excursion,
     )
 
 
-def _job(args: tuple[str, int, str]) -> RolloutResult:
+def _job(args: tuple[str, int, str, str]) -> RolloutResult:
     return run_rollout(*args)
 
 
@@ -275,8 +306,8 @@ def summarise(results: Sequence[RolloutResult]) -> str:
     """One Markdown table row per robot: counts and worst cases."""
     lines = [
         "| robot | rollouts | violations | never returned | non-finite/errors | worst depth [rad] (seed) |"
-        " peak abs(τ)/effort (seed) | peak abs(v)/vmax (seed) |",
-        "|---|---:|---:|---:|---:|---|---|---|",
+        " start excursions | deepest [rad] (seed) | peak abs(τ)/effort (seed) | peak abs(v)/vmax (seed) |",
+        "|---|---:|---:|---:|---:|---|---:|---|---|---|",
     ]
     for name in dict.fromkeys(r.rollout.robot for r in results):
         rs = [r for r in results if r.rollout.robot == name]
@@ -284,6 +315,8 @@ def summarise(results: Sequence[RolloutResult]) -> str:
         viol = [r for r in ok if r.violation_depth > 0.0]
         never = [r for r in ok if math.isinf(r.violation_depth)]
         bad = [r for r in rs if not r.finite]
+        exc = [r for r in ok if r.start_excursion > 0.0]
+        wx = max(ok, key=lambda r: r.start_excursion, default=None)
         wd = max(ok, key=lambda r: r.violation_depth, default=None)
         we = max(ok, key=lambda r: r.peak_effort_ratio, default=None)
         wv = max(ok, key=lambda r: r.peak_speed_ratio, default=None)
@@ -293,7 +326,8 @@ def summarise(results: Sequence[RolloutResult]) -> str:
 
         lines.append(
             f"| {name} | {len(rs)} | {len(viol)} | {len(never)} | {len(bad)} | "
-            f"{cell(wd, wd.violation_depth if wd else 0.0)} | {cell(we, we.peak_effort_ratio if we else 0.0)} | "
+            f"{cell(wd, wd.violation_depth if wd else 0.0)} | {len(exc)} | "
+            f"{cell(wx, wx.start_excursion if wx else 0.0)} | {cell(we, we.peak_effort_ratio if we else 0.0)} | "
             f"{cell(wv, wv.peak_speed_ratio if wv else 0.0)} |"
         )
     return "\n".join(lines)
@@ -307,17 +341,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     parser.add_argument("--seed", type=int, default=0, help="rollout i of a robot uses seed SEED + i")
     parser.add_argument("--faults", choices=FAULT_PROFILES, default="envelope", help="fault profile (see above)")
+    parser.add_argument(
+        "--shield", choices=SHIELD_KINDS, default="told", help="told: latency and inertia_error; default: Shield(robot)"
+    )
     parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
-    parser.add_argument("--list", action="store_true", help="print every violating or non-finite rollout")
+    parser.add_argument(
+        "--list", action="store_true", help="print every violating or non-finite rollout, and every start excursion"
+    )
     args = parser.parse_args(None if argv is None else list(argv))
     if args.rollouts < 1 or args.jobs < 1:
         raise ConfigurationError(f"--rollouts and --jobs must be >= 1; got {args.rollouts}, {args.jobs}")
     if args.replay is not None:
         for name in args.robots:
-            res = run_rollout(name, args.replay, args.faults)
+            res = run_rollout(name, args.replay, args.faults, args.shield)
             print(asdict(res))
         return 0
-    tasks = [(name, args.seed + i, args.faults) for name in args.robots for i in range(args.rollouts)]
+    tasks = [(name, args.seed + i, args.faults, args.shield) for name in args.robots for i in range(args.rollouts)]
     if args.jobs == 1:
         results = [_job(t) for t in tasks]
     else:
@@ -325,10 +364,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             results = pool.map(_job, tasks, chunksize=8)
     print(summarise(results))
     failures = [r for r in results if not r.finite or r.violation_depth > 0.0]
+    excursions = [r for r in results if r.start_excursion > 0.0]
     if args.list:
-        for r in failures:
-            print(r.rollout.robot, r.rollout.seed, f"depth={r.violation_depth:.3g}", r.error, asdict(r.rollout))
-    print(f"\n{len(results)} rollouts, {len(failures)} with a violation, a NaN or an error")
+        for r in failures + excursions:
+            print(r.rollout.robot, r.rollout.seed, f"depth={r.violation_depth:.3g}",
+                  f"start_excursion={r.start_excursion:.3g}", r.error, asdict(r.rollout))  # fmt: skip
+    print(f"\n{len(results)} rollouts, {len(failures)} with a violation, a NaN or an error; "
+          f"{len(excursions)} with a start excursion")  # fmt: skip
     return 1 if failures else 0
 
 
