@@ -459,7 +459,7 @@ UNHOLDABLE = {
     "finger_edu": "placeholder limits: 1000 N·m on 5e-3 kg·m² change a speed by 200 rad/s per period",
     "talos_arm": "arm_left_1 effort (22 N·m) is below its gravity load (27.5 N·m); bang-bang reaches 1.73 v_max",
 }
-#: Measured worst: 1.26 × v_max (tiago's torso, thrown by a recovering arm joint).
+#: Measured worst: 1.27 × v_max (baxter under bang-bang); in the recoveries 1.23 (finger_edu).
 VELOCITY_TOLERANCE = 1.3
 
 
@@ -476,7 +476,7 @@ def _arm_param(name: str):
 @pytest.mark.parametrize("name", ARMS)
 def test_recovery_on_every_arm(name: str) -> None:
     # Every limited joint, 0.05 rad beyond its upper or lower limit (alternating), a PD holding it
-    # there: back inside within 0.4 s (xarm7 joint2, against gravity, takes 0.33 s), or at the
+    # there: back inside within 0.4 s (baxter, the slowest arm, takes 0.15 s), or at the
     # recovery speed (a quarter of v_max) plus 0.1 s on a slow joint (tiago's torso, 0.07 m/s).
     robot = js.Robot.load(name)
     shield = js.Shield(robot)
