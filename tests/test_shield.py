@@ -438,9 +438,9 @@ def test_predict_matches_the_simulated_plant() -> None:
     dv = np.abs(traj.v[-1] - v0).max()
     assert dv > 0.3  # the torques matter
     assert np.abs(vp - traj.v[-1]).max() < 0.01 * dv
-    assert np.abs(pin.difference(r.model, traj.q[-1], qp)).max() < 1e-6
-    swapped = shield.predict(q0, v0, sent[::-1])[0]
     err = np.abs(pin.difference(r.model, traj.q[-1], qp)).max()
+    assert err < 1e-6
+    swapped = shield.predict(q0, v0, sent[::-1])[0]
     assert np.abs(pin.difference(r.model, traj.q[-1], swapped)).max() > 10 * err  # the order matters
     np.testing.assert_array_equal(shield.predict(q0, v0, np.zeros((0, r.nv)))[1], v0)
     for a, b in ((q0, q_in), (v0, v_in), (sent, sent_in)):
