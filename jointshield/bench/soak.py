@@ -141,14 +141,14 @@ def _plant(name: str, scale: float) -> Robot:
     return scaled_plant(_robot(name), scale)
 
 
-def draw_rollout(robot: str, seed: int, faults: str = "envelope", shield: str = "told") -> Rollout:
+def draw_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: str = "told") -> Rollout:
     """Draw the settings of rollout ``seed`` on ``robot`` under the fault profile ``faults``, for
-    the shield ``shield`` (one of :data:`SHIELD_KINDS`).
+    the shield ``shield_kind`` (one of :data:`SHIELD_KINDS`).
     """
     if faults not in FAULT_PROFILES:
         raise ConfigurationError(f"unknown fault profile {faults!r}; choose from {list(FAULT_PROFILES)}")
-    if shield not in SHIELD_KINDS:
-        raise ConfigurationError(f"unknown shield {shield!r}; choose from {list(SHIELD_KINDS)}")
+    if shield_kind not in SHIELD_KINDS:
+        raise ConfigurationError(f"unknown shield {shield_kind!r}; choose from {list(SHIELD_KINDS)}")
     rng = np.random.default_rng(seed)
     r = _robot(robot)
     n = int(r.limited.sum())
@@ -159,7 +159,7 @@ def draw_rollout(robot: str, seed: int, faults: str = "envelope", shield: str = 
         robot=robot,
         seed=seed,
         faults=faults,
-        shield=shield,
+        shield=shield_kind,
         duration=duration,
         control_dt=control_dt,
         controller=str(rng.choice(CONTROLLERS, p=[0.4, 0.2, 0.3, 0.1])),
@@ -366,7 +366,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     failures = [r for r in results if not r.finite or r.violation_depth > 0.0]
     excursions = [r for r in results if r.start_excursion > 0.0]
     if args.list:
-        for r in failures + excursions:
+        for r in results:
+            if r.finite and r.violation_depth == 0.0 and r.start_excursion == 0.0:
+                continue
             print(r.rollout.robot, r.rollout.seed, f"depth={r.violation_depth:.3g}",
                   f"start_excursion={r.start_excursion:.3g}", r.error, asdict(r.rollout))  # fmt: skip
     print(f"\n{len(results)} rollouts, {len(failures)} with a violation, a NaN or an error; "
