@@ -67,6 +67,7 @@ def simulate(
     seed: int | None = None,
     label: str = "",
     stop_on_violation: bool = False,
+    external: Callable[[float, Array, Array], ArrayLike] | None = None,
 ) -> Trajectory:
     """Run ``controller`` on the robot in a zero-order-hold loop.
 
@@ -101,6 +102,10 @@ def simulate(
     stop_on_violation:
         End the run at the first control period in which a limit was crossed (the
         trajectory is truncated there); useful for unshielded runs that would diverge.
+    external:
+        A torque the environment applies to the joints, ``(t, q, v) -> (nv,)`` [N·m]: a
+        disturbance, not the actuators' torque, so it is added after the clipping. Evaluated
+        on the true state once per control period and held over it.
     """
     q, v = _state(robot, q0, v0)
     if not callable(controller):
@@ -130,6 +135,8 @@ def simulate(
     nsub = int(substeps) if substeps is not None else max(1, math.ceil(control_dt / 1e-4 - 1e-9))
     if nsub < 1:
         raise ConfigurationError(f"substeps must be >= 1; got {substeps!r}")
+    if external is not None and not callable(external):
+        raise ConfigurationError(f"external must be callable (t, q, v) -> tau; got {type(external).__name__}")
     if plant is not None and not isinstance(plant, Robot):
         raise ConfigurationError(f"plant must be a jointshield.Robot; got {type(plant).__name__}")
     plant_robot = plant if plant is not None else robot
@@ -179,6 +186,13 @@ def simulate(
         if clip:
             applied = np.clip(applied, -effort, effort)
         APP[k] = applied
+        if external is not None:
+            ext = real_array(external(float(T[k]), q.copy(), v.copy()), "external torque", InvalidInputError)
+            if ext.shape != (robot.nv,) or not np.all(np.isfinite(ext)):
+                raise InvalidInputError(
+                    f"external torque must be finite with shape ({robot.nv},); got {ext.tolist()} at t={T[k]:.6g}"
+                )
+            applied = applied + ext
         worst = _margin(plant_robot, q)
         for _ in range(nsub):
             if integrator == "euler":
@@ -217,6 +231,7 @@ def simulate(
         "delay": delay,
         "q_noise": q_noise,
         "v_noise": v_noise,
+        "external": external is not None,
         "dof_names": robot.dof_names,
         "lower": robot.lower.tolist(),
         "upper": robot.upper.tolist(),

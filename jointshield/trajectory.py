@@ -36,7 +36,8 @@ class Trajectory:
     tau:
         The torque the (shielded) controller commanded ``(N, nv)``; NaN in the last row.
     tau_applied:
-        The torque the plant applied after its effort clipping ``(N, nv)``; NaN in the last row.
+        The torque the plant's actuators applied after its effort clipping ``(N, nv)`` (without
+        the ``external`` torque of :func:`~jointshield.simulate`); NaN in the last row.
     margin:
         Distance to the nearest limit per DoF ``(N, nv)`` [rad]; negative is a violation,
         ``inf`` on DoFs without limits. Computed over every plant substep, so a crossing

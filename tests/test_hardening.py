@@ -149,6 +149,38 @@ def test_simulate_plant_with_other_joints(planar3: js.Robot) -> None:
         js.simulate(planar3, js.ZeroTorque(planar3), planar3.neutral(), duration=0.01, plant=other)
 
 
+def test_simulate_adds_the_external_torque_after_the_clipping(planar3: js.Robot) -> None:
+    effort = np.asarray(planar3.effort_limit)
+    ext = 0.3 * effort * np.array([1.0, -1.0, 1.0])
+    q0 = planar3.neutral()
+    seen: list[np.ndarray] = []
+
+    def external(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        seen.append(q)
+        return ext
+
+    run = js.simulate(planar3, lambda t, q, v: 2.0 * effort, q0, duration=0.05, external=external, q_noise=1e-3, seed=1)
+    # the same torque sent unclipped, and the external torque sent on the command, clipped with it
+    sum_ = js.simulate(planar3, lambda t, q, v: effort + ext, q0, duration=0.05, clip=False)
+    cmd = js.simulate(planar3, lambda t, q, v: 2.0 * effort + ext, q0, duration=0.05)
+    np.testing.assert_allclose(run.q, sum_.q, rtol=0.0, atol=1e-12)
+    assert np.abs(cmd.q - run.q).max() > 1e-3
+    np.testing.assert_array_equal(run.tau_applied[:-1], np.tile(effort, (run.t.size - 1, 1)))
+    # it sees the true state, not the noisy measurement
+    np.testing.assert_array_equal(np.array(seen), run.q[:-1])
+    assert run.meta["external"] and not cmd.meta["external"]
+
+
+def test_simulate_rejects_bad_external_torques(planar3: js.Robot) -> None:
+    zero = js.ZeroTorque(planar3)
+    q0 = planar3.neutral()
+    with pytest.raises(js.ConfigurationError, match="external must be callable"):
+        js.simulate(planar3, zero, q0, duration=0.01, external=np.zeros(3))  # type: ignore[arg-type]
+    for bad in (np.zeros(2), np.array([0.0, np.nan, 0.0])):
+        with pytest.raises(js.InvalidInputError, match=r"external torque must be finite with shape \(3,\)"):
+            js.simulate(planar3, zero, q0, duration=0.01, external=lambda t, q, v, bad=bad: bad)
+
+
 @pytest.mark.parametrize("bad", [np.zeros(3) + 1j, np.array(["0", "0", "0"]), np.array([0.0, None, 0.0], dtype=object)])
 def test_simulate_rejects_non_real_states_and_torques(planar3: js.Robot, bad: np.ndarray) -> None:
     with pytest.raises(js.InvalidInputError, match="q0 must be a real numeric array; got dtype"):
@@ -408,7 +440,50 @@ def test_scaled_plant_scales_masses_and_leaves_the_robot() -> None:
     assert plant.model is not robot.model
 
 
+def test_return_time_bounds_the_return_from_beyond_a_limit() -> None:
+    # panda_joint2 4 cm past its lower limit, the arm stretched, moving further out at its
+    # velocity limit, on a plant 20 % heavier than the model: the shield told of it has it back in time.
+    robot = js.Robot.load("panda")
+    shield = js.Shield(robot, inertia_error=0.2)
+    lim = robot.limited
+    q = 0.5 * (robot.lower + robot.upper)
+    q[3] = -0.3
+    v = np.zeros(robot.nv)
+    q[1], v[1] = robot.lower[1] - 0.04, -robot.velocity_limit[1]
+    bound = soak.return_time(shield, q, v)
+    assert soak.return_time(shield, q, 0.0 * v) < bound
+    run = js.simulate(robot, shield.wrap(js.GravityCompensation(robot)), q, v, duration=bound + 0.2,
+                      plant=soak.scaled_plant(robot, 1.2))  # fmt: skip
+    inside = (run.margin[:, lim] >= 0.5 * shield.parameters.margin[lim]).all(axis=1)
+    first = int(np.argmax(inside))
+    assert inside.any() and inside[first:].all()
+    assert run.t[first] <= bound
+    assert soak.return_time(shield, 0.5 * (robot.lower + robot.upper), v) == 0.0
+
+
 # ---------------------------------------------------------------------- 7. soak
+def test_a_soak_start_beyond_a_limit_runs_until_the_shield_can_have_brought_it_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Rollout panda 6161 starts with panda_joint2 4 cm out and moving further out at 0.98 v_max
+    # on the heavier plant; within its drawn 0.5 s it cannot be back.
+    drawn = soak.draw_rollout("panda", 6161)
+    res = soak.run_rollout("panda", 6161)
+    assert res.rollout.duration > drawn.duration + soak.HELD_TIME
+    assert res.violation_depth == 0.0
+    monkeypatch.setattr(soak, "HELD_TIME", -math.inf)
+    short = soak.run_rollout("panda", 6161)
+    assert short.rollout.duration == drawn.duration and math.isinf(short.violation_depth)
+
+
+def test_the_soak_disturbance_is_an_external_torque() -> None:
+    # Rollout panda 1237: panda_joint2 is held at full effort on the heavier plant. A disturbance
+    # on the command is clipped with the saturated torque, a steady push out (the wide profile);
+    # the envelope's, an external torque, is not.
+    assert soak.run_rollout("panda", 1237, "wide").violation_depth > 1e-3
+    assert soak.run_rollout("panda", 1237).violation_depth == 0.0
+
+
 def test_soak_rollout_replays_identically() -> None:
     a = soak.run_rollout("panda", 3)
     b = soak.run_rollout("panda", 3)

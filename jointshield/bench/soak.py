@@ -4,9 +4,9 @@ Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 
 replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it, with the same
 ``--faults`` and ``--shield``).
 
-Each rollout (0.3–1 s) draws from its own seed: a start with every limited joint inside, near
-(in its band), exactly on, or beyond (up to 0.05 rad) a limit, and a random speed up to
-``v_max`` (toward the nearer limit no faster than half the speed full braking stops in the
+Each rollout (0.3–1 s; longer when it starts outside the held range, see below) draws from its
+own seed: a start with every limited joint inside, near (in its band), exactly on, or beyond (up
+to 0.05 rad) a limit, and a random speed up to ``v_max`` (toward the nearer limit no faster than half the speed full braking stops in the
 remaining distance); a nominal controller (joint PD with a target up to 0.5 rad past the limits
 and stiffness up to 2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort
 limits switched every 20–100 ms, gravity compensation); and faults, each drawn independently
@@ -14,22 +14,27 @@ and combined. Two fault profiles (``--faults``):
 
 ``envelope`` (default): the faults the shield is documented to hold under, all at once: Gaussian
 noise on q up to 1e-3 rad and on v up to 1e-2 rad/s, one control period of delay at 1 kHz, a
-250 Hz loop (without delay), a plant whose inertias are off by ±20 %, and a disturbance torque
-added after the shield of up to 10 % of each effort limit, scaled down where needed so that it
-changes no joint's speed by more than 5 % of its velocity limit in one period (through the
-plant's inverse inertia, coupling included: a light wrist without its rotor inertia in the URDF
-is thrown by far less than 10 % of a shoulder's effort).
+250 Hz loop (without delay), a plant whose inertias are off by ±20 %, and an external
+disturbance torque on the joints of up to 10 % of each effort limit (``simulate(external=…)``:
+added after the plant clips the shield's torque, since it is not the actuators'), scaled down
+where needed so that it changes no joint's speed by more than 5 % of its velocity limit in one
+period (through the plant's inverse inertia, coupling included: a light wrist without its rotor
+inertia in the URDF is thrown by far less than 10 % of a shoulder's effort).
 
 The shield (``--shield told``, the default) is the default one told what a user of such a loop
 knows: its delay (``latency``) and the bound of the inertia error (``inertia_error=0.2``);
 ``--shield default`` runs ``Shield(robot, control_dt=…)`` as it comes.
 
 ``wide``: the same faults without those restrictions (delay at 250 Hz, the disturbance at up
-to 10 % of effort on every joint, not scaled), to find where the guarantee ends.
+to 10 % of effort on every joint, not scaled, and added to the command, so the plant clips it
+with a saturated torque: a steady push against a joint held at full effort), to find where the
+guarantee ends.
 
 A rollout *violates* when a limited joint is outside its URDF limits after every joint has been
 inside the range the shield holds (at least half its ``margin`` inside the URDF limits), or when
-that never happens. A joint that starts beyond that range, on a URDF limit or past it, is not a
+that never happens. A rollout whose start has a joint outside that range runs at least
+:func:`return_time` (a bound on the time the shield takes to bring it back) plus ``HELD_TIME``.
+A joint that starts beyond that range, on a URDF limit or past it, is not a
 violation until the shield has brought it back, but a joint that starts inside its URDF limits
 and is pushed past them before that moment is a *start excursion*, counted and reported apart.
 It is *non-finite* when the shield returns a NaN/inf torque or raises.
@@ -42,7 +47,7 @@ import math
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import cache
 
 import numpy as np
@@ -54,7 +59,16 @@ from ..robot import Robot
 from ..shield import Shield
 from ..simulation import simulate
 
-__all__ = ["Rollout", "RolloutResult", "crossings", "draw_rollout", "main", "run_rollout", "scaled_plant"]
+__all__ = [
+    "Rollout",
+    "RolloutResult",
+    "crossings",
+    "draw_rollout",
+    "main",
+    "return_time",
+    "run_rollout",
+    "scaled_plant",
+]
 
 CONTROLLERS = ("pd_past", "bangbang", "random", "gravity")
 FAULT_PROFILES = ("envelope", "wide")
@@ -62,11 +76,15 @@ FAULT_PROFILES = ("envelope", "wide")
 SHIELD_KINDS = ("told", "default")
 #: The inertia error the soak's plants are drawn within, and the shield is told of.
 INERTIA_ERROR = 0.2
+#: How long [s] a rollout that starts outside the held range runs past :func:`return_time`.
+HELD_TIME = 0.3
 
 
 @dataclass(frozen=True)
 class Rollout:
-    """The randomised settings of one rollout (all drawn from ``seed``)."""
+    """The randomised settings of one rollout (all drawn from ``seed``; in a
+    :class:`RolloutResult`, ``duration`` is the length run, at least the one drawn).
+    """
 
     robot: str
     seed: int
@@ -211,6 +229,34 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
     return q, v
 
 
+def return_time(shield: Shield, q: np.ndarray, v: np.ndarray, inertia_error: float = INERTIA_ERROR) -> float:
+    """A bound [s] on the time the shield takes to bring every joint of the state ``(q, v)``
+    that is outside the range :func:`crossings` holds it to (half its margin inside the URDF
+    limits) back into it, on a plant up to ``1 + inertia_error`` heavier than the model: per
+    joint, stop its outward speed ``u`` at the braking deceleration ``a`` of that plant, gather
+    the recovery speed ``v_rec`` (a quarter of ``v_max``), and cover the distance out, the
+    stopping distance and the recovery's ramp at ``v_rec``:
+    ``(u + v_rec)/a + (d + u²/(2a) + ramp)/v_rec``. 0 when every joint is inside.
+    """
+    r, p = shield.robot, shield.parameters
+    lim = np.flatnonzero(r.limited)
+    x = q[r.q_index[lim]]
+    mg = p.margin[lim]
+    upper = x > 0.5 * (r.lower[lim] + r.upper[lim])
+    out = np.where(upper, x - (r.upper[lim] - 0.5 * mg), (r.lower[lim] + 0.5 * mg) - x)
+    if not (out > 0.0).any():
+        return 0.0
+    heavy = 1.0 + inertia_error
+    eff = r.effort_limit[lim]
+    a = np.maximum(eff - heavy * p.gravity_max[lim], 0.05 * eff) / (heavy * p.inertia_max[lim])
+    vmax = r.velocity_limit[lim]
+    v_rec = np.where((vmax > 0.0) & np.isfinite(vmax), 0.25 * vmax, np.sqrt(a * p.band[lim]))
+    ramp = np.maximum(mg, 4.0 * v_rec * shield.control_dt)
+    u = np.maximum(np.where(upper, v[lim], -v[lim]), 0.0)
+    t = (u + v_rec) / a + (out + 0.5 * u * u / a + ramp) / v_rec
+    return float(np.max(np.where(out > 0.0, t, 0.0)))
+
+
 def crossings(margin: np.ndarray, held: np.ndarray) -> tuple[float, float]:
     """``(violation depth, start excursion)`` [rad] of a run from its margins to the URDF limits
     ``(N, n)`` (negative: past a limit) and the shield's margin per joint ``(n,)``: the deepest
@@ -233,6 +279,8 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: st
     shield = _shield(robot, ro.control_dt, ro.delay, ro.shield)
     rng = np.random.default_rng([seed, 1])
     q0, v0 = _start(r, shield, ro, rng)
+    # a start outside the held range runs until the shield can have brought it back, and then some
+    ro = replace(ro, duration=max(ro.duration, return_time(shield, q0, v0) + HELD_TIME))
     effort = np.asarray(r.effort_limit, dtype=float)
     lim = r.limited
     nominal: Callable[[float, np.ndarray, np.ndarray], np.ndarray]
@@ -266,20 +314,27 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: st
     pdata = pmodel.createData()
     dv_max = 0.05 * np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
 
-    def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        tau = shielded(t, q, v)
-        outputs.append(tau)
+    def disturbance(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         d = dist[int(round(t / ro.control_dt))]
-        if ro.faults == "envelope" and ro.disturbance > 0.0:
+        if ro.faults == "envelope":
             # no joint's speed changes by more than 5 % of its velocity limit in one period
             minv = pin.computeMinverse(pmodel, pdata, q)
             dv = np.abs((np.triu(minv) + np.triu(minv, 1).T) @ d) * ro.control_dt
             d = d * min(1.0, float(np.min(dv_max / np.maximum(dv, 1e-300))))
-        return tau + d
+        return d
 
+    def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        tau = shielded(t, q, v)
+        outputs.append(tau)
+        if ro.faults == "wide" and ro.disturbance > 0.0:  # on the command: clipped with it
+            return tau + disturbance(t, q, v)
+        return tau
+
+    external = disturbance if ro.faults == "envelope" and ro.disturbance > 0.0 else None
     try:
         traj = simulate(r, controller, q0, v0, duration=ro.duration, control_dt=ro.control_dt, plant=plant,
-                        q_noise=ro.q_noise, v_noise=ro.v_noise, delay=ro.delay, seed=seed)  # fmt: skip
+                        q_noise=ro.q_noise, v_noise=ro.v_noise, delay=ro.delay, seed=seed,
+                        external=external)  # fmt: skip
     except (JointShieldError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         return RolloutResult(ro, math.nan, math.nan, math.nan, False, f"{type(exc).__name__}: {exc}")
     taus = np.array(outputs)
