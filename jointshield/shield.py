@@ -195,6 +195,9 @@ class Shield:
         How much heavier than the model the plant's masses and inertias may be, as a fraction
         (default 0; 0.2 for ±20 %). The braking deceleration, and so the default band, is that
         of the heaviest such plant: :math:`(\tau_{max} - (1+e) g_{max}) / ((1+e) M_{ii,max})`.
+        The filter still works in the model, so on a heavier plant a joint held at full effort
+        can be pushed into its margin by the reaction of other joints braking: keep a wider
+        ``margin`` (the soak, at ``e = 0.2``, keeps 0.02 rad).
     latency:
         Whole control periods between the state the shield reads and the moment its torque
         takes effect (the loop's delay; default 0). With a latency the shield evaluates the

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -476,12 +477,36 @@ def test_a_soak_start_beyond_a_limit_runs_until_the_shield_can_have_brought_it_b
     assert short.rollout.duration == drawn.duration and math.isinf(short.violation_depth)
 
 
-def test_the_soak_disturbance_is_an_external_torque() -> None:
-    # Rollout panda 1237: panda_joint2 is held at full effort on the heavier plant. A disturbance
-    # on the command is clipped with the saturated torque, a steady push out (the wide profile);
-    # the envelope's, an external torque, is not.
+@pytest.fixture
+def fresh_shields() -> Iterator[None]:
+    """The soak's cached shields are rebuilt before and after the test."""
+    soak._shield.cache_clear()
+    yield
+    soak._shield.cache_clear()
+
+
+def test_the_soak_disturbance_is_an_external_torque(monkeypatch: pytest.MonkeyPatch, fresh_shields: None) -> None:
+    # Rollout panda 1237, with the default margin: panda_joint2 is held at full effort on the
+    # heavier plant. A disturbance on the command is clipped with the saturated torque, a steady
+    # push out (the wide profile); the envelope's, an external torque, is not.
+    monkeypatch.setattr(soak, "TOLD_MARGIN", js.shield.MARGIN)
     assert soak.run_rollout("panda", 1237, "wide").violation_depth > 1e-3
     assert soak.run_rollout("panda", 1237).violation_depth == 0.0
+
+
+def test_the_told_margin_holds_a_joint_at_full_effort_against_the_others_braking(
+    monkeypatch: pytest.MonkeyPatch, fresh_shields: None
+) -> None:
+    # Rollout panda 3429, on the plant 20 % heavier and without noise or disturbance:
+    # panda_joint2 is held at its upper limit with gravity at 74 % of its effort while
+    # panda_joint4 and the wrists brake at their own limits; their reaction takes it past the
+    # default 0.01 rad margin and 4 mm past its URDF limit. Within TOLD_MARGIN it stays.
+    ro = soak.draw_rollout("panda", 3429)
+    assert (ro.mass_scale, ro.q_noise, ro.v_noise, ro.disturbance) == (1.2, 0.0, 0.0, 0.0)
+    assert soak.run_rollout("panda", 3429).violation_depth == 0.0
+    soak._shield.cache_clear()
+    monkeypatch.setattr(soak, "TOLD_MARGIN", js.shield.MARGIN)
+    assert soak.run_rollout("panda", 3429).violation_depth > 3e-3
 
 
 def test_soak_rollout_replays_identically() -> None:

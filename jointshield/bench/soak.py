@@ -22,7 +22,8 @@ period (through the plant's inverse inertia, coupling included: a light wrist wi
 inertia in the URDF is thrown by far less than 10 % of a shoulder's effort).
 
 The shield (``--shield told``, the default) is the default one told what a user of such a loop
-knows: its delay (``latency``) and the bound of the inertia error (``inertia_error=0.2``);
+knows: its delay (``latency``) and the bound of the inertia error (``inertia_error=0.2``), with
+the wider margin that error calls for (``margin=0.02`` rad, :data:`TOLD_MARGIN`);
 ``--shield default`` runs ``Shield(robot, control_dt=…)`` as it comes.
 
 ``wide``: the same faults without those restrictions (delay at 250 Hz, the disturbance at up
@@ -56,7 +57,7 @@ import pinocchio as pin
 from ..controllers import BangBang, GravityCompensation, JointPD
 from ..errors import ConfigurationError, JointShieldError
 from ..robot import Robot
-from ..shield import Shield
+from ..shield import MARGIN_SHARE, Shield
 from ..simulation import simulate
 
 __all__ = [
@@ -72,10 +73,15 @@ __all__ = [
 
 CONTROLLERS = ("pd_past", "bangbang", "random", "gravity")
 FAULT_PROFILES = ("envelope", "wide")
-#: ``told``: the shield is told the loop's delay and the inertia error; ``default``: ``Shield(robot)``.
+#: ``told``: the shield is told the loop's delay and the inertia error (and keeps a wider margin);
+#: ``default``: ``Shield(robot)``.
 SHIELD_KINDS = ("told", "default")
 #: The inertia error the soak's plants are drawn within, and the shield is told of.
 INERTIA_ERROR = 0.2
+#: The margin [rad] of the told shield (at most 4 % of a joint's range): twice the default, room
+#: for a joint held at full effort on the heavier plant that the reaction of other joints braking
+#: at their own limits pushes out (with the default 0.01 rad, panda 3429 crosses by 4.2 mm).
+TOLD_MARGIN = 0.02
 #: How long [s] a rollout that starts outside the held range runs past :func:`return_time`.
 HELD_TIME = 0.3
 
@@ -151,7 +157,9 @@ def _robot(name: str) -> Robot:
 def _shield(name: str, control_dt: float, latency: int, kind: str) -> Shield:
     if kind == "default":
         return Shield(_robot(name), control_dt=control_dt)
-    return Shield(_robot(name), control_dt=control_dt, latency=latency, inertia_error=INERTIA_ERROR)
+    r = _robot(name)
+    margin = np.minimum(TOLD_MARGIN, 2.0 * MARGIN_SHARE * (r.upper - r.lower))
+    return Shield(r, control_dt=control_dt, latency=latency, inertia_error=INERTIA_ERROR, margin=margin)
 
 
 @cache
@@ -397,7 +405,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="rollout i of a robot uses seed SEED + i")
     parser.add_argument("--faults", choices=FAULT_PROFILES, default="envelope", help="fault profile (see above)")
     parser.add_argument(
-        "--shield", choices=SHIELD_KINDS, default="told", help="told: latency and inertia_error; default: Shield(robot)"
+        "--shield",
+        choices=SHIELD_KINDS,
+        default="told",
+        help="told: latency, inertia_error and margin; default: Shield(robot)",
     )
     parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
     parser.add_argument(
