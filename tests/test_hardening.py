@@ -441,7 +441,7 @@ def test_scaled_plant_scales_masses_and_leaves_the_robot() -> None:
     assert plant.model is not robot.model
 
 
-def test_return_time_bounds_the_return_from_beyond_a_limit() -> None:
+def test_return_time_covers_a_return_from_beyond_a_limit() -> None:
     # panda_joint2 4 cm past its lower limit, the arm stretched, moving further out at its
     # velocity limit, on a plant 20 % heavier than the model: the shield told of it has it back in time.
     robot = js.Robot.load("panda")

@@ -6,8 +6,8 @@ replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for i
 
 Each rollout (0.3–1 s; longer when it starts outside the held range, see below) draws from its
 own seed: a start with every limited joint inside, near (in its band), exactly on, or beyond (up
-to 0.05 rad) a limit, and a random speed up to ``v_max`` (toward the nearer limit no faster than half the speed full braking stops in the
-remaining distance); a nominal controller (joint PD with a target up to 0.5 rad past the limits
+to 0.05 rad) a limit, and a random speed up to ``v_max`` (toward the nearer limit no faster than
+half the speed full braking stops in the remaining distance); a nominal controller (joint PD with a target up to 0.5 rad past the limits
 and stiffness up to 2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort
 limits switched every 20–100 ms, gravity compensation); and faults, each drawn independently
 and combined. Two fault profiles (``--faults``):
@@ -34,7 +34,7 @@ guarantee ends.
 A rollout *violates* when a limited joint is outside its URDF limits after every joint has been
 inside the range the shield holds (at least half its ``margin`` inside the URDF limits), or when
 that never happens. A rollout whose start has a joint outside that range runs at least
-:func:`return_time` (a bound on the time the shield takes to bring it back) plus ``HELD_TIME``.
+:func:`return_time` (the time the shield's recovery plans to take) plus ``HELD_TIME``.
 A joint that starts beyond that range, on a URDF limit or past it, is not a
 violation until the shield has brought it back, but a joint that starts inside its URDF limits
 and is pushed past them before that moment is a *start excursion*, counted and reported apart.
@@ -238,13 +238,15 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
 
 
 def return_time(shield: Shield, q: np.ndarray, v: np.ndarray, inertia_error: float = INERTIA_ERROR) -> float:
-    """A bound [s] on the time the shield takes to bring every joint of the state ``(q, v)``
-    that is outside the range :func:`crossings` holds it to (half its margin inside the URDF
-    limits) back into it, on a plant up to ``1 + inertia_error`` heavier than the model: per
-    joint, stop its outward speed ``u`` at the braking deceleration ``a`` of that plant, gather
-    the recovery speed ``v_rec`` (a quarter of ``v_max``), and cover the distance out, the
-    stopping distance and the recovery's ramp at ``v_rec``:
-    ``(u + v_rec)/a + (d + u²/(2a) + ramp)/v_rec``. 0 when every joint is inside.
+    """The time [s] the shield's recovery plans to take to bring every joint of the state
+    ``(q, v)`` that is outside the range :func:`crossings` holds it to (half its margin inside
+    the URDF limits) back into it, on a plant up to ``1 + inertia_error`` heavier than the
+    model: per joint, stop its outward speed ``u`` at the braking deceleration ``a`` of that
+    plant, gather the recovery speed ``v_rec`` (a quarter of ``v_max``) at ``a``, and cover the
+    distance out, the stopping distance and the recovery's ramp at ``v_rec``:
+    ``(u + v_rec)/a + (d + u²/(2a) + ramp)/v_rec``. 0 when every joint is inside. Not a bound:
+    where the model's gravity error takes most of ``a`` the recovery gathers speed more slowly
+    (soak rollout panda 892).
     """
     r, p = shield.robot, shield.parameters
     lim = np.flatnonzero(r.limited)
