@@ -259,9 +259,7 @@ def return_time(shield: Shield, q: np.ndarray, v: np.ndarray, inertia_error: flo
     heavy = 1.0 + inertia_error
     eff = r.effort_limit[lim]
     a = np.maximum(eff - heavy * p.gravity_max[lim], 0.05 * eff) / (heavy * p.inertia_max[lim])
-    vmax = r.velocity_limit[lim]
-    v_rec = np.where((vmax > 0.0) & np.isfinite(vmax), 0.25 * vmax, np.sqrt(a * p.band[lim]))
-    ramp = np.maximum(mg, 4.0 * v_rec * shield.control_dt)
+    v_rec, ramp = shield._v_recover, shield._rec_ramp  # the shield's own recovery speed and its ramp
     u = np.maximum(np.where(upper, v[lim], -v[lim]), 0.0)
     t = (u + v_rec) / a + (out + 0.5 * u * u / a + ramp) / v_rec
     return float(np.max(np.where(out > 0.0, t, 0.0)))
