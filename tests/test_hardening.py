@@ -451,14 +451,14 @@ def test_return_time_covers_a_return_from_beyond_a_limit() -> None:
     q[3] = -0.3
     v = np.zeros(robot.nv)
     q[1], v[1] = robot.lower[1] - 0.04, -robot.velocity_limit[1]
-    bound = soak.return_time(shield, q, v)
-    assert soak.return_time(shield, q, 0.0 * v) < bound
-    run = js.simulate(robot, shield.wrap(js.GravityCompensation(robot)), q, v, duration=bound + 0.2,
+    planned = soak.return_time(shield, q, v)
+    assert soak.return_time(shield, q, 0.0 * v) < planned
+    run = js.simulate(robot, shield.wrap(js.GravityCompensation(robot)), q, v, duration=planned + 0.2,
                       plant=soak.scaled_plant(robot, 1.2))  # fmt: skip
     inside = (run.margin[:, lim] >= 0.5 * shield.parameters.margin[lim]).all(axis=1)
     first = int(np.argmax(inside))
     assert inside.any() and inside[first:].all()
-    assert run.t[first] <= bound
+    assert run.t[first] <= planned
     assert soak.return_time(shield, 0.5 * (robot.lower + robot.upper), v) == 0.0
 
 
