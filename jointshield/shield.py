@@ -195,9 +195,12 @@ class Shield:
         How much heavier than the model the plant's masses and inertias may be, as a fraction
         (default 0; 0.2 for ±20 %). The braking deceleration, and so the default band, is that
         of the heaviest such plant: :math:`(\tau_{max} - (1+e) g_{max}) / ((1+e) M_{ii,max})`.
-        The filter still works in the model, so on a heavier plant a joint held at full effort
-        can be pushed into its margin by the reaction of other joints braking: keep a wider
-        ``margin`` (the soak, at ``e = 0.2``, keeps 0.02 rad).
+        A recovering joint gathers its speed back at no less than that deceleration on every
+        plant ``1 ± e`` times the model: the model is asked for :math:`a_b + e|a_b + a_f|`, with
+        :math:`a_f` its free acceleration toward the limit. The filter still works in the
+        model, so on a heavier plant a joint held at full effort can be pushed into its margin
+        by the reaction of other joints braking: keep a wider ``margin`` (the soak, at
+        ``e = 0.2``, keeps 0.02 rad).
     latency:
         Whole control periods between the state the shield reads and the moment its torque
         takes effect (the loop's delay; default 0). With a latency the shield evaluates the
@@ -336,6 +339,7 @@ class Shield:
             margin=self._scatter(mg),
         )
         self._a_brake = a_brake
+        self._inertia_error = float(inertia_error)
         self._tmp_arm = self._armature0.copy()
         self._neg_effort = -self._effort
         self._a_bound = a_bound
@@ -451,16 +455,17 @@ class Shield:
             tau_in[self._iv] -= self._damp * _smoothstep(sig) * (self._m_ref + f1 * f1) * vl
         return tau_in
 
-    def _envelope(self, ql: Array, vl: Array, sig: Array, f1: Array | None) -> tuple[Array, Array]:
+    def _envelope(self, q: Array, v: Array, sig: Array, f1: Array | None) -> tuple[Array, Array]:
         r"""Bounds ``(lo, hi)`` on the next-step speed of each limited DoF [rad/s] from the
         position limits (``∓inf`` where none applies): toward the near limit, the reference
         speed measured in the complete metric, :math:`v_{ref}\sqrt{m/(m + f'^2)}`, at most half
         the remaining distance per control period; a negative (recovering) speed past the frozen
         depth, ramping up over the margin, that a joint already coming back reaches at no more
-        than its braking deceleration. A speed already beyond the envelope keeps
+        than the gather rate of :meth:`_gather`. A speed already beyond the envelope keeps
         ``GOVERNOR_DECAY`` of its excess, never more than the half-distance cap. Without
         ``govern_velocity``, only the recovery bound.
         """
+        ql, vl = q[self._iq], v[self._iv]
         n = ql.size
         lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
         if f1 is None:
@@ -476,9 +481,11 @@ class Shield:
         upper_side = ql > self._center
         speed_out = np.where(upper_side, vl, -vl)  # speed toward the near limit
         bound = np.minimum(_decayed(toward, speed_out, upper=True), hard)
-        if out.any():  # a joint already coming back gathers its recovery speed at most at a_brake
+        if out.any():  # a joint already coming back gathers its recovery speed at the gather rate
             gather = out & (speed_out <= 0.0)
-            bound = np.where(gather, np.maximum(bound, speed_out - self._a_brake * self.control_dt), bound)
+            if gather.any():
+                step = self._gather(q, v, upper_side) * self.control_dt
+                bound = np.where(gather, np.maximum(bound, speed_out - step), bound)
         if not self.govern_velocity:  # only the recovery of a joint past the frozen depth
             bound = np.where(out, bound, np.inf)
         elif self._banded:
@@ -487,15 +494,30 @@ class Shield:
         lo = np.where(upper_side, -np.inf, -bound)
         return lo, hi
 
-    def _rows(self, v: Array, sig: Array, ctx: _Context) -> _Rows:
+    def _gather(self, q: Array, v: Array, upper_side: Array) -> Array:
+        r"""The acceleration [rad/s²] the model is asked for, per limited DoF, while a recovering
+        joint gathers speed back inside: the braking deceleration :math:`a_b` on every plant
+        ``1 ± inertia_error`` times the model. With the model's free acceleration
+        :math:`a_f = -M^{-1}(C\dot q + g)` toward the limit, a model acceleration :math:`a` back
+        gives :math:`a/h - (1 - 1/h) a_f` on a plant :math:`h` times the model, so it asks for
+        :math:`a_b + e\,|a_b + a_f|`; :math:`a_b` without an inertia error.
+        """
+        e = self._inertia_error
+        if e == 0.0:
+            return self._a_brake
+        a_free = np.array(pin.aba(self._model, self._data, q, v, np.zeros(self.robot.nv)))[self._iv]
+        toward = np.where(upper_side, a_free, -a_free)
+        return self._a_brake + e * np.abs(self._a_brake + toward)
+
+    def _rows(self, q: Array, v: Array, sig: Array, ctx: _Context) -> _Rows:
         """The envelope as rows on the next-step speeds: ``(dof, lo, hi, weight, unit)``,
         position rows on the limited DoFs first, then velocity-limit rows on every DoF with a
         velocity limit. ``unit`` is the speed [rad/s] a row's slack is measured in: the
         velocity limit (the envelope's reference speed on a joint without one), so an overspeed
         costs the same share of the limit on a light wrist as on a heavy shoulder.
         """
-        ql, f1, _ = ctx
-        lo_p, hi_p = self._envelope(ql, v[self._iv], sig, f1)
+        f1 = ctx[1]
+        lo_p, hi_p = self._envelope(q, v, sig, f1)
         keep = np.isfinite(lo_p) | np.isfinite(hi_p)
         dofs, los, his = [self._iv[keep]], [lo_p[keep]], [hi_p[keep]]
         ws, units = [np.full(int(keep.sum()), POSITION_WEIGHT)], [self._vref[keep]]
@@ -615,7 +637,7 @@ class Shield:
         ctx = (ql, f1, f2)
         tau_in = self._input(tau, vl, sig, ql, f1)
         tau_out, a = solve(q, v, tau_in, ctx)
-        rows = self._rows(v, sig, ctx)
+        rows = self._rows(q, v, sig, ctx)
         dof, lo, hi = rows[:3]
         vn = v[dof] + a[dof] * self.control_dt
         over = self.clip and bool((np.abs(tau_out) > self._effort).any())

@@ -462,19 +462,50 @@ def test_return_time_covers_a_return_from_beyond_a_limit() -> None:
     assert soak.return_time(shield, 0.5 * (robot.lower + robot.upper), v) == 0.0
 
 
+def test_a_told_shield_gathers_its_recovery_speed_at_the_braking_deceleration_on_every_plant() -> None:
+    # panda_joint2 at rest 3 cm past its lower limit with the arm stretched, gravity pulling it
+    # further out: on plants 0.8, 1 and 1.2 times the model, the shield's first torque brings it
+    # back at no less than its braking deceleration (the plant's acceleration by Pinocchio's ABA;
+    # the filter's rows are soft, within 0.1 %). Asking the model for a_brake, the heavier
+    # plant fell further out.
+    robot = js.Robot.load("panda")
+    shield = js.Shield(robot, inertia_error=0.2)
+    q = 0.5 * (robot.lower + robot.upper)
+    q[1], q[3] = robot.lower[1] - 0.03, -0.1
+    v = np.zeros(robot.nv)
+    tau = shield.torque(q, v, np.zeros(robot.nv))
+    a_brake = shield.parameters.brake_acceleration[1]
+    for scale in (0.8, 1.0, 1.2):
+        plant = soak.scaled_plant(robot, scale)
+        back = pin.aba(plant.model, plant.model.createData(), q, v, tau)[1]
+        assert back >= a_brake * (1.0 - 1e-3), (scale, back, a_brake)
+    assert np.all(np.abs(tau) <= robot.effort_limit)
+
+
+def test_soak_rollout_892_is_back_inside_before_it_ends() -> None:
+    # panda_joint2 starts 3 cm past its lower limit on the plant 20 % heavier. Gathering its
+    # recovery speed at the model's a_brake, the model's gravity error ate most of each step and
+    # it was back only after the rollout's end.
+    ro = soak.draw_rollout("panda", 892)
+    assert ro.mass_scale == 1.2
+    assert soak.run_rollout("panda", 892).violation_depth == 0.0
+
+
 # ---------------------------------------------------------------------- 7. soak
 def test_a_soak_start_beyond_a_limit_runs_until_the_shield_can_have_brought_it_back(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     # Rollout panda 6161 starts with panda_joint2 4 cm out and moving further out at 0.98 v_max
-    # on the heavier plant; within its drawn 0.5 s it cannot be back.
+    # on the heavier plant: it runs for return_time + HELD_TIME, longer than its drawn 0.5 s.
+    # It is back within the drawn 0.5 s as well; gathering its recovery speed at the model's
+    # a_brake, it was not.
     drawn = soak.draw_rollout("panda", 6161)
     res = soak.run_rollout("panda", 6161)
     assert res.rollout.duration > drawn.duration + soak.HELD_TIME
     assert res.violation_depth == 0.0
     monkeypatch.setattr(soak, "HELD_TIME", -math.inf)
     short = soak.run_rollout("panda", 6161)
-    assert short.rollout.duration == drawn.duration and math.isinf(short.violation_depth)
+    assert short.rollout.duration == drawn.duration and short.violation_depth == 0.0
 
 
 @pytest.fixture

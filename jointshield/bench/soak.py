@@ -244,9 +244,8 @@ def return_time(shield: Shield, q: np.ndarray, v: np.ndarray, inertia_error: flo
     model: per joint, stop its outward speed ``u`` at the braking deceleration ``a`` of that
     plant, gather the recovery speed ``v_rec`` (a quarter of ``v_max``) at ``a``, and cover the
     distance out, the stopping distance and the recovery's ramp at ``v_rec``:
-    ``(u + v_rec)/a + (d + u²/(2a) + ramp)/v_rec``. 0 when every joint is inside. Not a bound:
-    where the model's gravity error takes most of ``a`` the recovery gathers speed more slowly
-    (soak rollout panda 892).
+    ``(u + v_rec)/a + (d + u²/(2a) + ramp)/v_rec``. 0 when every joint is inside. A plan, not
+    a bound: the filter trades its rows off against each other and against the effort limits.
     """
     r, p = shield.robot, shield.parameters
     lim = np.flatnonzero(r.limited)
