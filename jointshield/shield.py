@@ -494,7 +494,7 @@ class Shield:
         lo = np.where(upper_side, -np.inf, -bound)
         return lo, hi
 
-    def _gather(self, q: Array, v: Array, upper_side: Array) -> Array:
+    def _gather(self, q: Array, v: Array, upper_side: NDArray[np.bool_]) -> Array:
         r"""The acceleration [rad/s²] the model is asked for, per limited DoF, while a recovering
         joint gathers speed back inside: the braking deceleration :math:`a_b` on every plant
         ``1 ± inertia_error`` times the model. With the model's free acceleration
