@@ -7,10 +7,10 @@ replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for i
 Each rollout (0.3–1 s; longer when it starts outside the held range, see below) draws from its
 own seed: a start with every limited joint inside, near (in its band), exactly on, or beyond (up
 to 0.05 rad) a limit, and a random speed up to ``v_max`` (toward the nearer limit no faster than
-half the speed full braking stops in the remaining distance); a nominal controller (joint PD with a target up to 0.5 rad past the limits
-and stiffness up to 2000 N·m/rad, bang-bang with random signs, random torques up to 3× the effort
-limits switched every 20–100 ms, gravity compensation); and faults, each drawn independently
-and combined. Two fault profiles (``--faults``):
+half the speed full braking stops in the remaining distance); a nominal controller (joint PD
+with a target up to 0.5 rad past the limits and stiffness up to 2000 N·m/rad, bang-bang with
+random signs, random torques up to 3× the effort limits switched every 20–100 ms, gravity
+compensation); and faults, each drawn independently and combined. Two fault profiles (``--faults``):
 
 ``envelope`` (default): the faults the shield is documented to hold under, all at once: Gaussian
 noise on q up to 1e-3 rad and on v up to 1e-2 rad/s, one control period of delay at 1 kHz, a
@@ -237,13 +237,14 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
     return q, v
 
 
-def return_time(shield: Shield, q: np.ndarray, v: np.ndarray, inertia_error: float = INERTIA_ERROR) -> float:
+def return_time(shield: Shield, q: np.ndarray, v: np.ndarray) -> float:
     """The time [s] the shield's recovery plans to take to bring every joint of the state
     ``(q, v)`` that is outside the range :func:`crossings` holds it to (half its margin inside
-    the URDF limits) back into it, on a plant up to ``1 + inertia_error`` heavier than the
-    model: per joint, stop its outward speed ``u`` at the braking deceleration ``a`` of that
-    plant, gather the recovery speed ``v_rec`` (a quarter of ``v_max``) at ``a``, and cover the
-    distance out, the stopping distance and the recovery's ramp at ``v_rec``:
+    the URDF limits) back into it, on the heaviest plant the shield was told of
+    (``inertia_error``): per joint, stop its outward speed ``u`` at the shield's braking
+    deceleration ``a`` (``ShieldParameters.brake_acceleration``, that plant's), gather the
+    recovery speed ``v_rec`` (a quarter of ``v_max``) at ``a``, and cover the distance out, the
+    stopping distance and the recovery's ramp at ``v_rec``:
     ``(u + v_rec)/a + (d + u²/(2a) + ramp)/v_rec``. 0 when every joint is inside. A plan, not
     a bound: the filter trades its rows off against each other and against the effort limits.
     """
@@ -255,9 +256,7 @@ def return_time(shield: Shield, q: np.ndarray, v: np.ndarray, inertia_error: flo
     out = np.where(upper, x - (r.upper[lim] - 0.5 * mg), (r.lower[lim] + 0.5 * mg) - x)
     if not (out > 0.0).any():
         return 0.0
-    heavy = 1.0 + inertia_error
-    eff = r.effort_limit[lim]
-    a = np.maximum(eff - heavy * p.gravity_max[lim], 0.05 * eff) / (heavy * p.inertia_max[lim])
+    a = p.brake_acceleration[lim]
     v_rec, ramp = shield._v_recover, shield._rec_ramp  # the shield's own recovery speed and its ramp
     u = np.maximum(np.where(upper, v[lim], -v[lim]), 0.0)
     t = (u + v_rec) / a + (out + 0.5 * u * u / a + ramp) / v_rec
