@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import real_array
 from .errors import ConfigurationError
 from .robot import Robot
+from .validation import real_array
 
 Array = NDArray[np.float64]
 

@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from ._checks import real_number
 from .errors import ConfigurationError, LimitsError, RobotLoadError, UnknownJointError, UnknownRobotError
+from .validation import real_number
 
 Array = NDArray[np.float64]
 
@@ -466,6 +466,37 @@ class Robot:
         if joint not in self.dof_names:
             raise UnknownJointError(joint, self.dof_names)
         return self.dof_names.index(joint)
+
+    def speed_limit(self, fallback: float = np.inf) -> Array:
+        """The velocity limits ``(nv,)`` [rad/s or m/s], ``fallback`` where the robot has none (a
+        zero, missing or non-finite value in the URDF).
+        """
+        v = self.velocity_limit
+        return np.where((v > 0.0) & np.isfinite(v), v, fallback)
+
+    def past_limit_target(self, overshoot: float, side: str = "upper") -> Array:
+        """A configuration ``(nq,)`` with every limited DoF ``overshoot`` [rad or m] past its
+        ``side`` (``"upper"`` or ``"lower"``) limit, the rest neutral: the target of a PD that
+        pushes every joint past a limit.
+        """
+        x = real_number(overshoot, "overshoot")
+        if side not in ("upper", "lower"):
+            raise ConfigurationError(f"side must be 'upper' or 'lower'; got {side!r}")
+        q = self.neutral()
+        lim = self.limited
+        q[self.q_index[lim]] = self.upper[lim] + x if side == "upper" else self.lower[lim] - x
+        return q
+
+    def limit_distance(self, q: ArrayLike) -> Array:
+        """Distance to the nearer limit of each DoF, ``(..., nv)`` for ``q`` of shape
+        ``(..., nq)`` [rad or m]: negative past a limit, ``inf`` on DoFs without limits.
+        """
+        qa = np.asarray(q, dtype=float)
+        out = np.full((*qa.shape[:-1], self.nv), np.inf)
+        lim = self.limited
+        qd = qa[..., self.q_index[lim]]
+        out[..., lim] = np.minimum(qd - self.lower[lim], self.upper[lim] - qd)
+        return out
 
     def neutral(self) -> Array:
         """A reference configuration ``(nq,)``: the middle of the limits on limited DoFs,

@@ -17,10 +17,10 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from ._checks import real_array, real_number
 from .errors import ConfigurationError, InvalidInputError
 from .robot import Robot
 from .trajectory import Trajectory
+from .validation import real_array, real_number
 
 Array = NDArray[np.float64]
 

@@ -362,7 +362,7 @@ def test_inputs_are_not_mutated(name: str) -> None:
     for a, b in zip((q, v, tau), copies, strict=True):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(np.array(r.model.armature), armature)
-    np.testing.assert_array_equal(np.array(shield._model.armature), armature)
+    np.testing.assert_array_equal(np.array(shield.dynamics.model.armature), armature)
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -537,7 +537,7 @@ def test_filter_fallback_solves_the_same_problem_as_daqp() -> None:
     # The bounded least squares used when DAQP stops short has the QP's minimiser.
     import daqp
 
-    from jointshield.shield import _soft_rows_lsq
+    from jointshield.shield.filter import soft_rows_least_squares
 
     rng = np.random.default_rng(21)
     for _ in range(30):
@@ -554,16 +554,16 @@ def test_filter_fallback_solves_the_same_problem_as_daqp() -> None:
         bu, bl = np.concatenate([hi_x, hi_r]), np.concatenate([lo_x, lo_r])
         x, _, flag, _ = daqp.solve(H, np.zeros(n + r), Afull, bu, bl, np.zeros(n + r, dtype=np.int32))
         assert flag == 1
-        np.testing.assert_allclose(_soft_rows_lsq(A, w, bl, bu), x[:n], atol=1e-6)
+        np.testing.assert_allclose(soft_rows_least_squares(A, w, bl, bu), x[:n], atol=1e-6)
 
 
 def test_filter_fallback_accepts_pinned_variables_and_rows() -> None:
     # A DoF without effort (its torque change fixed at zero) and a row whose bounds coincide.
-    from jointshield.shield import _soft_rows_lsq
+    from jointshield.shield.filter import soft_rows_least_squares
 
     A = np.array([[1.0, 0.5], [0.2, 1.0]])
     bl = np.array([0.0, -1.0, 0.3, -np.inf])
     bu = np.array([0.0, 1.0, 0.3, np.inf])
-    x = _soft_rows_lsq(A, np.array([1e6, 1e6]), bl, bu)
+    x = soft_rows_least_squares(A, np.array([1e6, 1e6]), bl, bu)
     assert np.all(np.isfinite(x)) and abs(x[0]) < 1e-9
     assert A[0] @ x == pytest.approx(0.3, abs=1e-4)  # the pinned row holds where the box allows it

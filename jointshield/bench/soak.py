@@ -57,7 +57,8 @@ import pinocchio as pin
 from ..controllers import BangBang, GravityCompensation, JointPD
 from ..errors import ConfigurationError, JointShieldError
 from ..robot import Robot
-from ..shield import MARGIN_SHARE, Shield
+from ..shield import Shield
+from ..shield.parameters import MARGIN_SHARE
 from ..simulation import simulate
 
 __all__ = [
@@ -257,7 +258,7 @@ def return_time(shield: Shield, q: np.ndarray, v: np.ndarray) -> float:
     if not (out > 0.0).any():
         return 0.0
     a = p.brake_acceleration[lim]
-    v_rec, ramp = shield._v_recover, shield._rec_ramp  # the shield's own recovery speed and its ramp
+    v_rec, ramp = p.recovery_speed[lim], p.recovery_ramp[lim]  # the shield's own recovery speed and its ramp
     u = np.maximum(np.where(upper, v[lim], -v[lim]), 0.0)
     t = (u + v_rec) / a + (out + 0.5 * u * u / a + ramp) / v_rec
     return float(np.max(np.where(out > 0.0, t, 0.0)))

@@ -1,0 +1,42 @@
+"""Small Pinocchio helpers used across the package: the full mass matrix and its inverse
+(Pinocchio fills only the upper triangle), and a model with scaled link inertias.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+__all__ = ["inverse_mass_matrix", "mass_matrix", "scale_inertias", "symmetric"]
+
+
+def symmetric(upper: ArrayLike) -> Array:
+    """The symmetric matrix whose upper triangle is that of ``upper`` (a new array)."""
+    m = np.asarray(upper)
+    return np.triu(m) + np.triu(m, 1).T
+
+
+def mass_matrix(model: pin.Model, data: pin.Data, q: Array) -> Array:
+    """:math:`M(q)`, ``(nv, nv)`` [kg·m²], by :func:`pinocchio.crba` (``data.M`` is left filled)."""
+    pin.crba(model, data, q)
+    return symmetric(data.M)
+
+
+def inverse_mass_matrix(model: pin.Model, data: pin.Data, q: Array) -> Array:
+    """:math:`M(q)^{-1}`, ``(nv, nv)``, by :func:`pinocchio.computeMinverse`."""
+    return symmetric(pin.computeMinverse(model, data, q))
+
+
+def scale_inertias(model: pin.Model, factors: ArrayLike) -> pin.Model:
+    """A copy of ``model`` whose link masses and rotational inertias are multiplied by
+    ``factors``: one number for every link, or one per joint ``(njoints - 1,)``.
+    """
+    out = pin.Model(model)
+    f = np.broadcast_to(np.asarray(factors, dtype=float), (model.njoints - 1,))
+    for i in range(1, out.njoints):
+        inert = out.inertias[i]
+        out.inertias[i] = pin.Inertia(inert.mass * float(f[i - 1]), inert.lever.copy(), inert.inertia * float(f[i - 1]))
+    return out

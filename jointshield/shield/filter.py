@@ -1,0 +1,102 @@
+r"""The torque filter: the torque nearest to a given one, in units of the effort limits,
+within the effort limits, whose next-step speeds stay inside the envelope.
+
+Variables: the torque change per effort limit :math:`\xi` and one slack per envelope row, in
+the row's speed unit, so the problem is well scaled on every robot. Each row is a soft
+constraint with its weight, so the problem always has a solution. It is solved with DAQP;
+where DAQP stops short, the same problem is solved as bounded least squares.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import daqp
+import numpy as np
+from numpy.typing import NDArray
+
+from .envelope import Rows
+
+Array = NDArray[np.float64]
+
+__all__ = ["Filtered", "filter_torque", "soft_rows_least_squares"]
+
+
+class Filtered(NamedTuple):
+    """The filter's result."""
+
+    #: The torque [N·m], ``(nv,)``.
+    tau: Array
+    #: The model's acceleration under it [rad/s²], ``(nv,)``.
+    a: Array
+    #: Which solver gave it: ``"daqp"``, or ``"bvls"`` for the bounded least-squares fallback.
+    solver: Literal["daqp", "bvls"]
+
+
+def soft_rows_least_squares(A: Array, w: Array, bl: Array, bu: Array) -> Array:
+    r"""The filter's problem solved as bounded least squares, the fallback when DAQP stops short:
+    with :math:`z` a box variable per row, :math:`\min \lVert\xi\rVert^2 + \sum_k w_k (A_k\xi - z_k)^2`
+    over the box bounds of :math:`\xi` (the first ``n`` entries of ``bl``, ``bu``) and :math:`z`
+    (the rest), which has the same minimiser. Returns :math:`\xi`, ``(n,)``.
+    """
+    from scipy.optimize import lsq_linear  # rarely needed: imported on first use
+
+    r, n = A.shape
+    sw = np.sqrt(w)
+    M = np.zeros((n + r, n + r))
+    M[:n, :n] = np.eye(n)
+    M[n:, :n] = sw[:, None] * A
+    M[n:, n:] = -np.diag(sw)
+    lo = np.clip(bl, -1e12, 1e12)
+    hi = np.clip(bu, -1e12, 1e12)
+    # bounded least squares needs lo < hi: a fixed variable (zero effort) or a row pinned to one
+    # value gets a width of one part in 10¹²
+    mid = 0.5 * (lo + hi)
+    tight = hi - lo <= 1e-12 * np.maximum(1.0, np.abs(mid))
+    lo = np.where(tight, mid - 1e-12 * np.maximum(1.0, np.abs(mid)), lo)
+    hi = np.where(tight, mid + 1e-12 * np.maximum(1.0, np.abs(mid)), hi)
+    res = lsq_linear(M, np.zeros(n + r), bounds=(lo, hi), method="bvls")
+    return np.clip(np.asarray(res.x[:n], dtype=float), lo[:n], hi[:n])
+
+
+def filter_torque(
+    v: Array,
+    tau: Array,
+    a: Array,
+    rows: Rows,
+    minv: Array,
+    effort: Array,
+    clip: bool,
+    control_dt: float,
+) -> Filtered:
+    r"""The torque nearest to ``tau`` (saturated at ``effort`` when ``clip``) whose next-step
+    speeds :math:`v + \ddot q\,\Delta t` stay inside ``rows``, within the effort limits when
+    ``clip``; ``a`` is the acceleration under ``tau`` and changes by :math:`M^{-1}\Delta\tau`.
+    Torques are measured in units of the effort limits (1 where a DoF has none).
+    """
+    n, r = v.size, rows.dof.size
+    dof, unit = rows.dof, rows.unit
+    scale = np.where((effort > 0.0) & np.isfinite(effort), effort, 1.0)
+    tau0 = np.minimum(np.maximum(tau, -effort), effort) if clip else tau.copy()
+    a0 = a + minv @ (tau0 - tau)
+    vn = v[dof] + a0[dof] * control_dt
+    A = np.zeros((r, n + r))
+    A[:, :n] = (control_dt / unit)[:, None] * minv[dof] * scale
+    A[:, n:] = -np.eye(r)
+    H = np.ones(n + r)
+    H[n:] = rows.weight
+    if clip:
+        bu_x, bl_x = (effort - tau0) / scale, (-effort - tau0) / scale
+    else:
+        bu_x, bl_x = np.full(n, np.inf), np.full(n, -np.inf)
+    bu = np.concatenate([bu_x, (rows.hi - vn) / unit])
+    bl = np.concatenate([bl_x, (rows.lo - vn) / unit])
+    x, _, flag, _ = daqp.solve(
+        np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
+    )
+    solver: Literal["daqp", "bvls"] = "daqp"
+    if flag != 1 or not np.all(np.isfinite(x)):
+        x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
+        solver = "bvls"
+    dtau = scale * np.asarray(x[:n], dtype=float)
+    return Filtered(tau0 + dtau, a0 + minv @ dtau, solver)

@@ -1,0 +1,508 @@
+r"""The shield: a nominal torque in, the torque of the complete Riemannian system out.
+
+With per-joint proper maps :math:`f_i(q_i)` (Jacobian :math:`J = \operatorname{diag}(f')`) the
+closed loop is the robot with the complete metric :math:`\tilde M = M + J^\top J`,
+
+.. math::
+
+    (M + J^\top J)\,\ddot q + h(q, \dot q) + J^\top \dot J \dot q = \tau_{in},
+    \qquad
+    \tau = \tau_{in} - J^\top (J \ddot q + \dot J \dot q),
+
+where :math:`\tau_{in}` is the nominal torque (saturated at the effort limits) minus the
+damping of Proposition (pr:diss) inside the barrier bands. Away from the limits and below the
+velocity limits the damping is zero and :math:`\tau = \tau_{nom}` exactly.
+
+The control loop holds each torque for one period :math:`\Delta t`, and the effort is bounded,
+which the continuous-time argument does not see. So the torque of the complete system is sent
+unchanged only when it is within the effort limits and the next velocity,
+:math:`v + \ddot q\,\Delta t`, is inside the speed envelope (the velocity limit measured in
+the complete metric, which falls to zero at a limit, and at most half the remaining distance
+per period). Otherwise the torque is the nearest one, in effort-normalised units, that keeps the
+effort limits and the envelope: a small quadratic program solved with DAQP, with the
+envelope as soft constraints (position rows weighted far above velocity rows), so it always
+has a solution. A loop whose torque takes effect ``latency`` periods late is shielded at the
+state the model predicts for that moment (:meth:`Shield.predict`).
+
+Because :math:`J^\top J = \operatorname{diag}(f'^2)` is a configuration-dependent joint
+armature, the fast path is one :func:`pinocchio.aba` with ``model.armature`` raised by
+:math:`f'^2`. :meth:`Shield.torque_dense` is the dense reference (CRBA, non-linear effects and
+a linear solve) that the fast path is tested against.
+
+This module validates and orchestrates; the parts live beside it: ``parameters`` (what the
+shield is sized from), ``terms`` (the barrier maps), ``dynamics`` (the two closed-loop paths),
+``envelope`` (the speed bounds) and ``filter`` (the quadratic program and its fallback).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from ..barriers import Banded, Barrier
+from ..errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
+from ..robot import Robot
+from ..validation import flag, real_array, real_number, vector, whole_number
+from .dynamics import ClosedLoop
+from .envelope import Envelope
+from .filter import filter_torque
+from .parameters import ShieldParameters, derive_parameters
+from .terms import BarrierTerms
+
+Array = NDArray[np.float64]
+Controller = Callable[[float, Array, Array], ArrayLike]
+
+__all__ = ["Controller", "Shield", "ShieldedController"]
+
+
+def _smoothstep(x: Array) -> Array:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+
+
+def _check_options(
+    robot: object,
+    barrier: object,
+    band: object,
+    control_dt: object,
+    gain: object,
+    band_factor: object,
+    inertia_error: object,
+    outside: object,
+) -> tuple[float, float, float, float]:
+    """Validate the constructor's scalar options; returns ``(control_dt, gain, band_factor,
+    inertia_error)`` as floats.
+    """
+    if not isinstance(robot, Robot):
+        raise ConfigurationError(f"robot must be a jointshield.Robot, got {type(robot).__name__}")
+    dt = real_number(control_dt, "control_dt")
+    k = real_number(gain, "gain")
+    kb = real_number(band_factor, "band_factor")
+    e = real_number(inertia_error, "inertia_error")
+    if not np.isfinite(dt) or dt <= 0.0:
+        raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
+    if not np.isfinite(k) or k <= 0.0:
+        raise ConfigurationError(f"gain must be positive; got {gain!r}")
+    if not np.isfinite(kb) or kb < 1.0:
+        raise ConfigurationError(f"band_factor must be >= 1 (it multiplies the braking distance); got {band_factor!r}")
+    if not np.isfinite(e) or not 0.0 <= e < 1.0:
+        raise ConfigurationError(f"inertia_error must be a fraction in [0, 1); got {inertia_error!r}")
+    if outside not in ("recover", "raise"):
+        raise ConfigurationError(f"outside must be 'recover' or 'raise'; got {outside!r}")
+    if barrier is not None and not isinstance(barrier, Barrier):
+        raise ConfigurationError(f"barrier must be a jointshield Barrier, got {type(barrier).__name__}")
+    if isinstance(barrier, Banded) and band is not None:
+        raise ConfigurationError(
+            f"band and barrier={barrier!r} both set the band width; give one of them (band [rad] or Banded(width))"
+        )
+    return dt, k, kb, e
+
+
+def _band_share(barrier: Barrier | None, n_limited: int) -> Array | None:
+    """A ``Banded`` barrier's width per limited DoF, or ``None`` for any other barrier."""
+    if not isinstance(barrier, Banded):
+        return None
+    w = np.asarray(barrier.width, dtype=float)
+    if w.ndim and w.shape != (n_limited,):
+        raise ConfigurationError(
+            f"Banded width must be a scalar or one value per limited joint ({n_limited}); got shape {w.shape}"
+        )
+    return np.broadcast_to(w, (n_limited,))
+
+
+class Shield:
+    r"""A torque-level joint-limit shield for one robot.
+
+    Parameters
+    ----------
+    robot:
+        The robot whose limited DoFs (``robot.limited``) are shielded.
+    barrier:
+        A :class:`~jointshield.barriers.Barrier`. Default: a :class:`~jointshield.Banded`
+        barrier whose band is derived from the effort and velocity limits (see ``band``).
+        A ``Banded(width)`` of your own sets the band to ``width`` times half the held range
+        (do not pass ``band`` too) and takes the same per-step path as the default. With a
+        non-banded family (``Atanh``, ``Log``, ``Arcsin``) the shield is active everywhere and
+        ``band`` only sets where damping acts.
+    band:
+        Band width [rad], a scalar or ``(nv,)``. Default:
+        ``band_factor · v_max²/(2 a_brake) + 4 v_max · control_dt``, at least 2 % and at most
+        45 % of the range.
+    band_factor:
+        Safety factor on the braking distance in the default band (default 3; the band's
+        envelope needs at least 16/9, see :func:`~jointshield.barriers.band_envelope`; the rest
+        is room for a plant heavier than the model, or less effort than the URDF states).
+    gain:
+        :math:`\kappa`, the barrier's strength: :math:`f'^2 = \kappa^2 M_{ii,max} P'(\sigma)^2`
+        (default 1).
+    damping:
+        Damping rate inside the bands [1/s], scalar or ``(nv,)``: the force is
+        ``rate · (M_ii,max + f'²) · v``, the rate ramping smoothly from 0 at the band edge to
+        this value. Default ``3 v_max / band``; 0 disables it.
+    control_dt:
+        The control period [s] the shield runs at (sizes the default band and the one-step envelope).
+    clip:
+        Saturate the nominal torque and the returned torque at the effort limits (default on).
+    govern_velocity:
+        Keep every speed inside its envelope at the next control step (default on): ``|v| <=
+        velocity_limit`` on every DoF with a velocity limit (a zero or missing one in the URDF
+        means none: pass ``velocity_limit=`` to :class:`~jointshield.Robot`), and toward a limit
+        the velocity limit measured in the complete metric, ``v_max sqrt(m/(m + f'²))``, which
+        falls to zero at the limit, and at most half the remaining distance per period. Off: the
+        torque of the complete system, saturated, and the recovery only.
+    outside:
+        What to do when a shielded joint is beyond its shielded range (inside ``margin`` of a
+        limit, or past it): ``"recover"`` (default) drives it back inside with a bounded torque
+        and speed; ``"raise"`` raises :class:`~jointshield.errors.OutsideLimitsError` once it is
+        past the URDF limit (inside the margin it recovers).
+    margin:
+        Distance [rad] kept from each URDF limit, scalar or ``(nv,)``: the shield holds the
+        joint in ``[lower + margin, upper − margin]``, so sensor noise, model error and delay
+        smaller than the margin do not reach the URDF limit. Default ``min(0.01 rad, 2 % of the
+        range)``; at most a quarter of the range.
+    inertia_error:
+        How much heavier than the model the plant's masses and inertias may be, as a fraction
+        (default 0; 0.2 for ±20 %). The braking deceleration, and so the default band, is that
+        of the heaviest such plant: :math:`(\tau_{max} - (1+e) g_{max}) / ((1+e) M_{ii,max})`.
+        A recovering joint gathers its speed back at no less than that deceleration on every
+        plant ``1 ± e`` times the model: the model is asked for :math:`a_b + e|a_b + a_f|`, with
+        :math:`a_f` its free acceleration toward the limit. The filter still works in the
+        model, so on a heavier plant a joint held at full effort can be pushed into its margin
+        by the reaction of other joints braking: keep a wider ``margin`` (the soak, at
+        ``e = 0.2``, keeps 0.02 rad).
+    latency:
+        Whole control periods between the state the shield reads and the moment its torque
+        takes effect (the loop's delay; default 0). With a latency the shield evaluates the
+        state the model predicts that many periods ahead under the torques already sent
+        (:meth:`predict`), so a late torque does not overshoot the envelope. The history of
+        sent torques lives in the controller :meth:`wrap` returns; a direct :meth:`torque`
+        call sees no prediction.
+    samples:
+        Number of random configurations used to bound inertia and gravity.
+    seed:
+        Seed of those samples.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        barrier: Barrier | None = None,
+        band: ArrayLike | None = None,
+        band_factor: float = 3.0,
+        gain: float = 1.0,
+        damping: ArrayLike | None = None,
+        control_dt: float = 1e-3,
+        clip: bool = True,
+        govern_velocity: bool = True,
+        outside: Literal["recover", "raise"] = "recover",
+        margin: ArrayLike | None = None,
+        inertia_error: float = 0.0,
+        latency: int = 0,
+        samples: int = 256,
+        seed: int = 0,
+    ) -> None:
+        dt, k, kb, e = _check_options(robot, barrier, band, control_dt, gain, band_factor, inertia_error, outside)
+        self.clip = flag(clip, "clip")
+        self.govern_velocity = flag(govern_velocity, "govern_velocity")
+        samples = whole_number(samples, "samples")
+        seed = whole_number(seed, "seed")
+        self.latency = whole_number(latency, "latency", 0, "of control periods")
+        if samples < 1:
+            raise ConfigurationError(f"samples must be >= 1; got {samples!r}")
+        if not robot.limited.any():
+            raise LimitsError(f"robot {robot.name!r} has no limited joint; nothing to shield")
+        self.robot = robot
+        self.control_dt = dt
+        self.outside = outside
+        self.gain = k
+        self._effort = np.array(robot.effort_limit, dtype=float)
+        lim = np.flatnonzero(robot.limited)
+        bad = lim[~(self._effort[lim] > 0.0) | ~np.isfinite(self._effort[lim])]
+        if bad.size:
+            names = [robot.dof_names[i] for i in bad]
+            raise LimitsError(f"effort limit missing (zero) for shielded joints {names}; pass effort_limit= to Robot")
+        self._iv = lim
+        self._iq = robot.q_index[lim]
+        #: The closed loop on the shield's own copy of the model.
+        self.dynamics = ClosedLoop(robot.model, lim)
+        self.parameters: ShieldParameters = derive_parameters(
+            robot,
+            self.dynamics.model,
+            control_dt=dt,
+            band_factor=kb,
+            inertia_error=e,
+            margin=margin,
+            band=band,
+            band_share=_band_share(barrier, lim.size),
+            damping=damping,
+            samples=samples,
+            seed=seed,
+        )
+        self._setup(barrier, e)
+
+    def _setup(self, barrier: Barrier | None, inertia_error: float) -> None:
+        """The per-step parts, from :attr:`parameters` on the limited DoFs."""
+        p, iv = self.parameters, self._iv
+        lo, up = np.array(p.held_lower[iv]), np.array(p.held_upper[iv])
+        band, m_max = np.array(p.band[iv]), np.array(p.inertia_max[iv])
+        halfrange = 0.5 * (up - lo)
+        center = 0.5 * (lo + up)
+        self.barrier: Barrier = barrier if barrier is not None else Banded(band / halfrange)
+        self._terms = BarrierTerms(self.barrier, center, halfrange, band, self.gain * np.sqrt(m_max))
+        self._envelope = Envelope(
+            iv,
+            center,
+            band,
+            m_max,
+            np.array(p.reference_speed[iv]),
+            np.array(p.recovery_speed[iv]),
+            np.array(p.recovery_ramp[iv]),
+            np.array(p.speed_limit),
+            self.control_dt,
+            self.govern_velocity,
+            self._terms.banded,
+        )
+        self._m_ref = m_max
+        self._margin = np.array(p.margin[iv])
+        self._damp = np.array(p.damping[iv])
+        self._a_brake = np.array(p.brake_acceleration[iv])
+        self._a_bound = np.array(p.acceleration_bound)
+        self._inertia_error = inertia_error
+        self._neg_effort = -self._effort
+
+    # ------------------------------------------------------------------ validation
+    def _check(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike | None = None) -> tuple[Array, Array, Array | None]:
+        qa = vector(q, self.robot.nq, "q")
+        va = vector(v, self.robot.nv, "v")
+        ta = None if tau is None else vector(tau, self.robot.nv, "tau_nominal")
+        return qa, va, ta
+
+    # ------------------------------------------------------------------ barrier terms
+    def depth(self, q: ArrayLike) -> Array:
+        r"""Depth :math:`\sigma` into the nearest band per limited DoF, ``(n_limited,)``:
+        ``<= 0`` outside the bands, 1 at the limit, ``> 1`` beyond it.
+        """
+        return self._terms.depth(vector(q, self.robot.nq, "q")[self._iq])
+
+    def barrier_terms(self, q: ArrayLike) -> tuple[Array, Array, Array]:
+        r"""Return :math:`(f, f', f'')` of the per-joint maps, each ``(nv,)`` [zeros on DoFs
+        that are not shielded]. Depths beyond ``SIGMA_MAX`` are evaluated at ``SIGMA_MAX``.
+        """
+        f, f1, f2 = self._terms.values(vector(q, self.robot.nq, "q")[self._iq])
+        return self._scatter(f), self._scatter(f1), self._scatter(f2)
+
+    def _scatter(self, x: Array) -> Array:
+        out = np.zeros(self.robot.nv)
+        out[self._iv] = x
+        out.setflags(write=False)
+        return out
+
+    # ------------------------------------------------------------------ forces
+    def _input(self, tau: Array, vl: Array, sig: Array, f1: Array | None) -> Array:
+        """τ_in = sat(τ_nom) − band damping (Proposition pr:diss): the metric-weighted
+        ``c(σ) (m + f'²) v``, dissipative in the complete metric.
+        """
+        tau_in = np.minimum(np.maximum(tau, self._neg_effort), self._effort) if self.clip else tau.copy()
+        if f1 is not None and sig.max() > 0.0:
+            tau_in[self._iv] -= self._damp * _smoothstep(sig) * (self._m_ref + f1 * f1) * vl
+        return tau_in
+
+    def _gather_rate(self, q: Array, v: Array) -> Callable[[NDArray[np.bool_]], Array]:
+        r"""The acceleration [rad/s²] the model is asked for, per limited DoF, while a recovering
+        joint gathers speed back inside: the braking deceleration :math:`a_b` on every plant
+        ``1 ± inertia_error`` times the model. With the model's free acceleration
+        :math:`a_f = -M^{-1}(C\dot q + g)` toward the limit, a model acceleration :math:`a` back
+        gives :math:`a/h - (1 - 1/h) a_f` on a plant :math:`h` times the model, so it asks for
+        :math:`a_b + e\,|a_b + a_f|`; :math:`a_b` without an inertia error.
+        """
+
+        def rate(upper_side: NDArray[np.bool_]) -> Array:
+            e = self._inertia_error
+            if e == 0.0:
+                return self._a_brake
+            a_free = self.dynamics.forward(q, v, np.zeros(self.robot.nv))[self._iv]
+            toward = np.where(upper_side, a_free, -a_free)
+            return self._a_brake + e * np.abs(self._a_brake + toward)
+
+        return rate
+
+    # ------------------------------------------------------------------ public API
+    def acceleration(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        r"""The closed-loop (complete system's) acceleration :math:`\ddot q`, ``(nv,)`` [rad/s²]."""
+        return self._shielded(*self._check(q, v, tau_nominal), dense=False)[1]
+
+    def torque(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        r"""The torque to send to the robot for one control step, ``(nv,)`` [N·m].
+
+        Equals ``tau_nominal`` exactly wherever every shielded joint is outside its band and
+        every speed stays below its velocity limit over the next control period (and
+        ``tau_nominal`` is within the effort limits).
+        """
+        qa, va, ta = self._check(q, v, tau_nominal)
+        if ta is None:  # pragma: no cover - _check returns a torque when given one
+            raise InvalidInputError("tau_nominal is required")
+        sig = self._terms.depth(qa[self._iq])
+        if self._terms.banded and sig.max() <= 0.0:
+            tau = self._transparent(qa, va, ta)
+            if tau is not None:
+                return tau
+        return self._shielded(qa, va, ta, dense=False, sig=sig)[0]
+
+    def _transparent(self, q: Array, v: Array, tau: Array) -> Array | None:
+        """Outside every band: the nominal torque (saturated) when no speed would pass its
+        velocity limit over the next period, else ``None`` (the full step decides).
+        """
+        tau_c = np.minimum(np.maximum(tau, self._neg_effort), self._effort) if self.clip else tau.copy()
+        vr = self._envelope.velocity_rows
+        cap = self._envelope.speed_limit
+        if not self.govern_velocity or not vr.size:
+            return tau_c
+        if not (np.abs(v[vr]) + self._a_bound[vr] * self.control_dt > cap[vr]).any():
+            return tau_c
+        # cheap prediction: one forward-dynamics call; filter only if a speed limit is exceeded
+        a = self.dynamics.forward(q, v, tau_c)
+        if (np.abs(v[vr] + a[vr] * self.control_dt) <= cap[vr]).all():
+            return tau_c
+        return None
+
+    def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        r"""Reference implementation of :meth:`torque` by dense linear algebra: builds
+        :math:`J`, :math:`\dot J \dot q`, :math:`\tilde M = M + J^\top J` with
+        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves.
+        """
+        return self._shielded(*self._check(q, v, tau_nominal), dense=True)[0]
+
+    def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        """Dense reference for :meth:`acceleration`."""
+        return self._shielded(*self._check(q, v, tau_nominal), dense=True)[1]
+
+    def _shielded(
+        self, q: Array, v: Array, tau: Array | None, *, dense: bool, sig: Array | None = None
+    ) -> tuple[Array, Array]:
+        """The whole step: input forces, the complete closed loop, and, when its torque exceeds
+        an effort limit or its next-step speeds leave the envelope, the filter.
+        Returns ``(tau, a)``.
+        """
+        if tau is None:  # pragma: no cover - every caller passes a torque
+            raise InvalidInputError("tau_nominal is required")
+        iv, ql = self._iv, q[self._iq]
+        sig = self._terms.depth(ql) if sig is None else sig
+        f1 = f2 = None
+        if not self._terms.banded or sig.max() > 0.0:
+            f1, f2 = self._terms.slopes(ql, sig)
+        self._check_outside(ql, sig)
+        tau_in = self._input(tau, v[iv], sig, f1)
+        solve = self.dynamics.dense if dense else self.dynamics.fast
+        tau_out, a = solve(q, v, tau_in, f1, f2)
+        rows = self._envelope.rows(ql, v, sig, f1, self._gather_rate(q, v))
+        vn = v[rows.dof] + a[rows.dof] * self.control_dt
+        over = self.clip and bool((np.abs(tau_out) > self._effort).any())
+        if over or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
+            minv = self.dynamics.inverse_mass(q, dense)
+            tau_out, a, _ = filter_torque(v, tau_out, a, rows, minv, self._effort, self.clip, self.control_dt)
+        if self.clip:
+            np.minimum(np.maximum(tau_out, self._neg_effort, out=tau_out), self._effort, out=tau_out)
+        return tau_out, a
+
+    def _check_outside(self, ql: Array, sig: Array) -> None:
+        """With ``outside="raise"``: :class:`OutsideLimitsError` for joints past their URDF limit."""
+        if self.outside != "raise":
+            return
+        past = sig >= 1.0 + self._margin / self._terms.band
+        if past.any():
+            j, iv = np.flatnonzero(past), self._iv
+            raise OutsideLimitsError(
+                [self.robot.dof_names[iv[i]] for i in j],
+                ql[j].tolist(),
+                self.robot.lower[iv[j]].tolist(),
+                self.robot.upper[iv[j]].tolist(),
+            )
+
+    def metric(self, q: ArrayLike) -> Array:
+        r"""The complete metric :math:`\tilde M(q) = M(q) + J^\top J`, ``(nv, nv)`` [kg·m²]."""
+        qa = vector(q, self.robot.nq, "q")
+        ql = qa[self._iq]
+        return self.dynamics.metric(qa, self._terms.slopes(ql, self._terms.depth(ql))[0])
+
+    def energy(self, q: ArrayLike, v: ArrayLike) -> float:
+        r"""Energy of the complete system :math:`E = \tfrac12 \dot q^\top \tilde M \dot q + V(q)` [J]."""
+        qa, va, _ = self._check(q, v)
+        V = self.dynamics.potential_energy(qa)
+        return 0.5 * float(va @ self.metric(qa) @ va) + V
+
+    def in_band(self, q: ArrayLike) -> NDArray[np.bool_]:
+        """Mask ``(nv,)`` of DoFs inside their barrier band (or beyond the limit)."""
+        out = np.zeros(self.robot.nv, dtype=bool)
+        out[self._iv] = self.depth(q) > 0.0
+        return out
+
+    def predict(self, q: ArrayLike, v: ArrayLike, sent: ArrayLike) -> tuple[Array, Array]:
+        r"""The state after the torques ``sent`` (``(k, nv)``, oldest first), each held for one
+        control period, by the model: per period one :func:`pinocchio.aba` and
+        :math:`v^+ = v + \ddot q\,\Delta t`, :math:`q^+ = q \oplus (v + \tfrac12 \ddot q\,\Delta t)\,\Delta t`.
+        Returns ``(q, v)``, new arrays.
+        """
+        qa, va, _ = self._check(q, v)
+        taus = real_array(sent, "sent", InvalidInputError)
+        if taus.size and (taus.ndim != 2 or taus.shape[1] != self.robot.nv):
+            raise InvalidInputError(f"sent must have shape (k, {self.robot.nv}); got {taus.shape}")
+        dt = self.control_dt
+        model, data = self.dynamics.model, self.dynamics.data
+        for tau in taus.reshape(-1, self.robot.nv):
+            if not np.all(np.isfinite(tau)):
+                raise InvalidInputError(f"sent has non-finite entries: {tau.tolist()}")
+            a = pin.aba(model, data, qa, va, tau)
+            qa = pin.integrate(model, qa, (va + 0.5 * dt * a) * dt)
+            va = va + dt * a
+        return np.array(qa, dtype=float), np.array(va, dtype=float)
+
+    def wrap(self, controller: Controller) -> ShieldedController:
+        """Return ``controller`` shielded: a callable ``(t, q, v) -> tau`` of shape ``(nv,)``."""
+        if not callable(controller):
+            raise ConfigurationError(f"controller must be callable (t, q, v) -> tau; got {type(controller).__name__}")
+        return ShieldedController(self, controller)
+
+    def __repr__(self) -> str:
+        return f"Shield({self.robot.name!r}, barrier={type(self.barrier).__name__}, dt={self.control_dt})"
+
+
+class ShieldedController:
+    """A nominal controller behind a :class:`Shield`; ``last_nominal`` holds the nominal
+    torque of the latest call.
+
+    The nominal controller sees the state as measured. With ``shield.latency = k`` the shield
+    sees the state :meth:`Shield.predict` gives from it under the last ``k`` torques this
+    controller returned. On the first call (or the first after :meth:`reset`) it sees the state
+    as measured, and the torque it returns is taken to be the one in flight.
+    """
+
+    def __init__(self, shield: Shield, nominal: Controller) -> None:
+        self.shield = shield
+        self.nominal = nominal
+        self.last_nominal: Array = np.zeros(shield.robot.nv)
+        self._sent: list[Array] = []
+
+    def reset(self) -> None:
+        """Forget the torques sent so far (call before a new run with a latency)."""
+        self._sent.clear()
+
+    def __call__(self, t: float, q: Array, v: Array) -> Array:
+        shield = self.shield
+        tau_nom = vector(self.nominal(t, q, v), shield.robot.nv, "nominal controller output")
+        self.last_nominal = tau_nom
+        if not shield.latency:
+            return shield.torque(q, v, tau_nom)
+        sent = self._sent
+        if sent:
+            tau = shield.torque(*shield.predict(q, v, np.array(sent)), tau_nom)
+            sent.append(tau.copy())
+            del sent[: -shield.latency]
+        else:  # the first call: no torque sent yet, the one returned is taken to be in flight too
+            tau = shield.torque(q, v, tau_nom)
+            sent.extend(tau.copy() for _ in range(shield.latency))
+        return tau
