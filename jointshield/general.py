@@ -39,6 +39,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ActuationError, ConfigurationError, InvalidInputError
+from .inertia import mass_matrix
 from .maps import FD_STEP, MapSet, ProperMap
 from .robot import Robot
 
@@ -110,8 +111,7 @@ class PinocchioPlant(Plant):
         _actuation(actuation, self.nv, pin.neutral(robot.model))
 
     def mass(self, q: Array) -> Array:
-        m = pin.crba(self.robot.model, self._data, q)
-        return np.triu(m) + np.triu(m, 1).T
+        return mass_matrix(self.robot.model, self._data, q)
 
     def nle(self, q: Array, v: Array) -> Array:
         return np.array(pin.nonLinearEffects(self.robot.model, self._data, q, v))

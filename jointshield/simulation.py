@@ -41,14 +41,6 @@ def _state(robot: Robot, q0: ArrayLike, v0: ArrayLike | None) -> tuple[Array, Ar
     return q, v
 
 
-def _margin(robot: Robot, q: Array) -> Array:
-    out = np.full(robot.nv, np.inf)
-    lim = robot.limited
-    qd = q[robot.q_index[lim]]
-    out[lim] = np.minimum(qd - robot.lower[lim], robot.upper[lim] - qd)
-    return out
-
-
 def simulate(
     robot: Robot,
     controller: Callable[[float, Array, Array], ArrayLike],
@@ -110,49 +102,12 @@ def simulate(
     q, v = _state(robot, q0, v0)
     if not callable(controller):
         raise ConfigurationError(f"controller must be callable (t, q, v) -> tau; got {type(controller).__name__}")
-    if not (math.isfinite(real_number(duration, "duration")) and duration > 0.0):
-        raise ConfigurationError(f"duration must be a positive number of seconds; got {duration!r}")
-    if not (math.isfinite(real_number(control_dt, "control_dt")) and control_dt > 0.0):
-        raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
-    if duration < control_dt * (1.0 - 1e-9):
-        raise ConfigurationError(
-            f"duration ({duration!r} s) is shorter than one control period ({control_dt!r} s); nothing to simulate"
-        )
-    if integrator not in ("euler", "rk4"):
-        raise ConfigurationError(f"integrator must be 'euler' or 'rk4'; got {integrator!r}")
-    dl = real_number(delay, "delay")
-    if not math.isfinite(dl) or dl < 0 or int(dl) != dl:
-        raise ConfigurationError(f"delay must be a whole number of control periods >= 0; got {delay!r}")
-    delay = int(dl)
-    for name, val in (("q_noise", q_noise), ("v_noise", v_noise)):
-        x = real_number(val, name)
-        if not (math.isfinite(x) and x >= 0.0):
-            raise ConfigurationError(f"{name} must be a finite standard deviation >= 0; got {val!r}")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
-        raise ConfigurationError(f"seed must be an integer or None; got {seed!r}")
-    if substeps is not None and (isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer))):
-        raise ConfigurationError(f"substeps must be a whole number >= 1; got {substeps!r}")
-    nsub = int(substeps) if substeps is not None else max(1, math.ceil(control_dt / 1e-4 - 1e-9))
-    if nsub < 1:
-        raise ConfigurationError(f"substeps must be >= 1; got {substeps!r}")
-    if external is not None and not callable(external):
-        raise ConfigurationError(f"external must be callable (t, q, v) -> tau; got {type(external).__name__}")
-    if plant is not None and not isinstance(plant, Robot):
-        raise ConfigurationError(f"plant must be a jointshield.Robot; got {type(plant).__name__}")
-    plant_robot = plant if plant is not None else robot
-    if plant_robot.nq != robot.nq or plant_robot.nv != robot.nv:
-        raise ConfigurationError(
-            f"plant must have the same nq and nv as robot; got nq={plant_robot.nq}, nv={plant_robot.nv} "
-            f"for nq={robot.nq}, nv={robot.nv}"
-        )
-    if plant_robot.dof_names != robot.dof_names:
-        raise ConfigurationError(
-            f"plant joints {plant_robot.dof_names} differ from the robot's joints {robot.dof_names}"
-        )
-    model = plant_robot.model
-    data = model.createData()
+    _check_period(duration, control_dt)
+    delay = _check_options(integrator, delay, q_noise, v_noise, seed, external)
+    nsub = _substeps(substeps, control_dt)
+    plant_robot = _plant(robot, plant)
+    integrate = _Integrator(plant_robot, control_dt / nsub, nsub, integrator)
     effort = np.asarray(plant_robot.effort_limit, dtype=float)
-    h = control_dt / nsub
     n = int(round(duration / control_dt))
     rng = np.random.default_rng(seed)
     T: Array = np.arange(n + 1, dtype=float) * control_dt
@@ -162,22 +117,11 @@ def simulate(
     TAU = np.full((n + 1, robot.nv), np.nan)
     APP = np.full((n + 1, robot.nv), np.nan)
     MAR = np.empty((n + 1, robot.nv))
-    Q[0], V[0], MAR[0] = q, v, _margin(plant_robot, q)
+    Q[0], V[0], MAR[0] = q, v, plant_robot.limit_distance(q)
     pending: list[Array] = []
-
-    def accel(qq: Array, vv: Array, tt: Array) -> Array:
-        return np.array(pin.aba(model, data, qq, vv, tt))
-
     for k in range(n):
-        qm, vm = q, v
-        if q_noise > 0.0 or v_noise > 0.0:
-            qm = pin.integrate(model, q, rng.normal(0.0, q_noise, robot.nv)) if q_noise > 0.0 else q
-            vm = v + rng.normal(0.0, v_noise, robot.nv) if v_noise > 0.0 else v
-        cmd = real_array(controller(float(T[k]), qm.copy(), vm.copy()), "controller output", InvalidInputError)
-        if cmd.shape != (robot.nv,):
-            raise InvalidInputError(f"controller returned shape {cmd.shape}; expected ({robot.nv},)")
-        if not np.all(np.isfinite(cmd)):
-            raise InvalidInputError(f"controller returned non-finite torque at t={T[k]:.6g}: {cmd.tolist()}")
+        qm, vm = _measured(integrate.model, q, v, q_noise, v_noise, rng)
+        cmd = _command(controller, float(T[k]), qm, vm, robot.nv)
         nominal = getattr(controller, "last_nominal", None)
         NOM[k] = cmd if nominal is None else nominal
         TAU[k] = cmd
@@ -187,32 +131,8 @@ def simulate(
             applied = np.clip(applied, -effort, effort)
         APP[k] = applied
         if external is not None:
-            ext = real_array(external(float(T[k]), q.copy(), v.copy()), "external torque", InvalidInputError)
-            if ext.shape != (robot.nv,) or not np.all(np.isfinite(ext)):
-                raise InvalidInputError(
-                    f"external torque must be finite with shape ({robot.nv},); got {ext.tolist()} at t={T[k]:.6g}"
-                )
-            applied = applied + ext
-        worst = _margin(plant_robot, q)
-        for _ in range(nsub):
-            if integrator == "euler":
-                v = v + h * accel(q, v, applied)
-                q = pin.integrate(model, q, v * h)
-            else:
-                k1v = accel(q, v, applied)
-                k1q = v
-                q2 = pin.integrate(model, q, 0.5 * h * k1q)
-                k2q = v + 0.5 * h * k1v
-                k2v = accel(q2, k2q, applied)
-                q3 = pin.integrate(model, q, 0.5 * h * k2q)
-                k3q = v + 0.5 * h * k2v
-                k3v = accel(q3, k3q, applied)
-                q4 = pin.integrate(model, q, h * k3q)
-                k4q = v + h * k3v
-                k4v = accel(q4, k4q, applied)
-                q = pin.integrate(model, q, h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q))
-                v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-            worst = np.minimum(worst, _margin(plant_robot, q))
+            applied = applied + _external(external, float(T[k]), q, v, robot.nv)
+        q, v, worst = integrate.period(q, v, applied)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             raise InvalidInputError(f"the plant diverged at t={T[k + 1]:.6g} (non-finite state)")
         Q[k + 1], V[k + 1], MAR[k + 1] = q, v, worst
@@ -241,6 +161,137 @@ def simulate(
     meta["lower"] = [x if math.isfinite(x) else None for x in robot.lower.tolist()]
     meta["upper"] = [x if math.isfinite(x) else None for x in robot.upper.tolist()]
     return Trajectory(T, Q, V, NOM, TAU, APP, MAR, meta)
+
+
+def _check_period(duration: float, control_dt: float) -> None:
+    if not (math.isfinite(real_number(duration, "duration")) and duration > 0.0):
+        raise ConfigurationError(f"duration must be a positive number of seconds; got {duration!r}")
+    if not (math.isfinite(real_number(control_dt, "control_dt")) and control_dt > 0.0):
+        raise ConfigurationError(f"control_dt must be a positive number of seconds; got {control_dt!r}")
+    if duration < control_dt * (1.0 - 1e-9):
+        raise ConfigurationError(
+            f"duration ({duration!r} s) is shorter than one control period ({control_dt!r} s); nothing to simulate"
+        )
+
+
+def _check_options(
+    integrator: str, delay: int, q_noise: float, v_noise: float, seed: int | None, external: object
+) -> int:
+    """Validate the loop's options; returns the delay as an int."""
+    if integrator not in ("euler", "rk4"):
+        raise ConfigurationError(f"integrator must be 'euler' or 'rk4'; got {integrator!r}")
+    dl = real_number(delay, "delay")
+    if not math.isfinite(dl) or dl < 0 or int(dl) != dl:
+        raise ConfigurationError(f"delay must be a whole number of control periods >= 0; got {delay!r}")
+    for name, val in (("q_noise", q_noise), ("v_noise", v_noise)):
+        x = real_number(val, name)
+        if not (math.isfinite(x) and x >= 0.0):
+            raise ConfigurationError(f"{name} must be a finite standard deviation >= 0; got {val!r}")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise ConfigurationError(f"seed must be an integer or None; got {seed!r}")
+    if external is not None and not callable(external):
+        raise ConfigurationError(f"external must be callable (t, q, v) -> tau; got {type(external).__name__}")
+    return int(dl)
+
+
+def _substeps(substeps: int | None, control_dt: float) -> int:
+    if substeps is not None and (isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer))):
+        raise ConfigurationError(f"substeps must be a whole number >= 1; got {substeps!r}")
+    nsub = int(substeps) if substeps is not None else max(1, math.ceil(control_dt / 1e-4 - 1e-9))
+    if nsub < 1:
+        raise ConfigurationError(f"substeps must be >= 1; got {substeps!r}")
+    return nsub
+
+
+def _plant(robot: Robot, plant: Robot | None) -> Robot:
+    """The robot to integrate: ``plant``, checked to have the robot's joints, or the robot."""
+    if plant is not None and not isinstance(plant, Robot):
+        raise ConfigurationError(f"plant must be a jointshield.Robot; got {type(plant).__name__}")
+    plant_robot = plant if plant is not None else robot
+    if plant_robot.nq != robot.nq or plant_robot.nv != robot.nv:
+        raise ConfigurationError(
+            f"plant must have the same nq and nv as robot; got nq={plant_robot.nq}, nv={plant_robot.nv} "
+            f"for nq={robot.nq}, nv={robot.nv}"
+        )
+    if plant_robot.dof_names != robot.dof_names:
+        raise ConfigurationError(
+            f"plant joints {plant_robot.dof_names} differ from the robot's joints {robot.dof_names}"
+        )
+    return plant_robot
+
+
+def _measured(
+    model: pin.Model, q: Array, v: Array, q_noise: float, v_noise: float, rng: np.random.Generator
+) -> tuple[Array, Array]:
+    """The state the controller reads: the true one, with Gaussian noise when asked for."""
+    if not (q_noise > 0.0 or v_noise > 0.0):
+        return q, v
+    qm = pin.integrate(model, q, rng.normal(0.0, q_noise, model.nv)) if q_noise > 0.0 else q
+    vm = v + rng.normal(0.0, v_noise, model.nv) if v_noise > 0.0 else v
+    return qm, vm
+
+
+def _command(controller: Callable[[float, Array, Array], ArrayLike], t: float, q: Array, v: Array, nv: int) -> Array:
+    """The controller's torque at ``t`` on copies of the measured state, checked."""
+    cmd = real_array(controller(t, q.copy(), v.copy()), "controller output", InvalidInputError)
+    if cmd.shape != (nv,):
+        raise InvalidInputError(f"controller returned shape {cmd.shape}; expected ({nv},)")
+    if not np.all(np.isfinite(cmd)):
+        raise InvalidInputError(f"controller returned non-finite torque at t={t:.6g}: {cmd.tolist()}")
+    return cmd
+
+
+def _external(external: Callable[[float, Array, Array], ArrayLike], t: float, q: Array, v: Array, nv: int) -> Array:
+    ext = real_array(external(t, q.copy(), v.copy()), "external torque", InvalidInputError)
+    if ext.shape != (nv,) or not np.all(np.isfinite(ext)):
+        raise InvalidInputError(f"external torque must be finite with shape ({nv},); got {ext.tolist()} at t={t:.6g}")
+    return ext
+
+
+class _Integrator:
+    """The plant's forward dynamics over one control period of ``nsub`` steps of ``h`` [s]."""
+
+    def __init__(self, plant: Robot, h: float, nsub: int, integrator: str) -> None:
+        self.robot = plant
+        self.model = plant.model
+        self.data = self.model.createData()
+        self.h = h
+        self.nsub = nsub
+        self.rk4 = integrator == "rk4"
+
+    def _accel(self, q: Array, v: Array, tau: Array) -> Array:
+        return np.array(pin.aba(self.model, self.data, q, v, tau))
+
+    def period(self, q: Array, v: Array, tau: Array) -> tuple[Array, Array, Array]:
+        """``(q, v, worst)`` after one period under ``tau``; ``worst`` the smallest distance to
+        each limit over the period's steps (``(nv,)``).
+        """
+        worst = self.robot.limit_distance(q)
+        for _ in range(self.nsub):
+            q, v = self._rk4(q, v, tau) if self.rk4 else self._euler(q, v, tau)
+            worst = np.minimum(worst, self.robot.limit_distance(q))
+        return q, v, worst
+
+    def _euler(self, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
+        h = self.h
+        v = v + h * self._accel(q, v, tau)
+        return pin.integrate(self.model, q, v * h), v
+
+    def _rk4(self, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
+        h, model, accel = self.h, self.model, self._accel
+        k1v = accel(q, v, tau)
+        k1q = v
+        q2 = pin.integrate(model, q, 0.5 * h * k1q)
+        k2q = v + 0.5 * h * k1v
+        k2v = accel(q2, k2q, tau)
+        q3 = pin.integrate(model, q, 0.5 * h * k2q)
+        k3q = v + 0.5 * h * k2v
+        k3v = accel(q3, k3q, tau)
+        q4 = pin.integrate(model, q, h * k3q)
+        k4q = v + h * k3v
+        k4v = accel(q4, k4q, tau)
+        q = pin.integrate(model, q, h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q))
+        return q, v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
 
 
 @dataclass
@@ -296,7 +347,7 @@ def simulate_continuous(
         return np.concatenate([y[nv:], acceleration(t, y[:nv], y[nv:])])
 
     def event(t: float, y: Array) -> float:
-        return float(np.min(_margin(robot, y[:nv])[lim]))
+        return float(np.min(robot.limit_distance(y[:nv])[lim]))
 
     event.terminal = True  # type: ignore[attr-defined]
     event.direction = -1  # type: ignore[attr-defined]
@@ -314,7 +365,7 @@ def simulate_continuous(
     )
     crossed = bool(sol.t_events[0].size)
     ys = sol.y.T
-    margins = np.array([_margin(robot, y[:nv]) for y in ys]) if ys.size else np.full((1, nv), np.inf)
+    margins = np.array([robot.limit_distance(y[:nv]) for y in ys]) if ys.size else np.full((1, nv), np.inf)
     return ContinuousResult(
         t=sol.t,
         q=ys[:, :nv],

@@ -41,7 +41,7 @@ def _short(rollouts: list) -> list:
 
 
 def _simulate(robot: js.Robot, method: str, rollout) -> js.Trajectory:
-    traj, _ = runner._run(robot, method, rollout, 1e-3)
+    traj, _ = runner.run_method(robot, method, rollout, 1e-3)
     return traj
 
 
@@ -233,7 +233,7 @@ def test_stuck_worker_is_killed_and_the_others_still_run() -> None:
     # its worker; the second task runs in a new pool
     slow = runner.Task("planar3", "planar3", "pd_past_limits", 1000.0, False, tuple(METHODS))
     fast = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, ("unshielded",))
-    out = dict(runner._execute([slow, fast], 1, kill_after=lambda t: 0.3 if t is slow else math.inf))
+    out = dict(runner.execute_tasks([slow, fast], 1, kill_after=lambda t: 0.3 if t is slow else math.inf))
     assert {r["status"] for r in out[slow]} == {"timeout"} and len(out[slow]) == len(METHODS)
     assert out[slow][0]["note"].startswith("killed: still running")
     assert [r["status"] for r in out[fast]] == ["ok"]
@@ -266,9 +266,9 @@ def test_task_timeout_option_is_checked() -> None:
 def test_copied_filter_is_the_same_filter(robots, method: str) -> None:
     # the runner deep-copies one filter per robot, method and rate instead of building one per rollout
     robot = robots["panda"]
-    fresh, copied = METHODS[method].make_filter(robot, 1e-3), runner._make_filter(robot, method, 1e-3)
+    fresh, copied = METHODS[method].make_filter(robot, 1e-3), runner.make_filter(robot, method, 1e-3)
     if not isinstance(copied, types.FunctionType):  # plain functions have no state to share
-        assert copied is not runner._make_filter(robot, method, 1e-3)
+        assert copied is not runner.make_filter(robot, method, 1e-3)
     rng = np.random.default_rng(5)
     for _ in range(30):
         q = robot.random_configuration(rng)

@@ -511,9 +511,9 @@ def test_a_soak_start_beyond_a_limit_runs_until_the_shield_can_have_brought_it_b
 @pytest.fixture
 def fresh_shields() -> Iterator[None]:
     """The soak's cached shields are rebuilt before and after the test."""
-    soak._shield.cache_clear()
+    soak.cached_shield.cache_clear()
     yield
-    soak._shield.cache_clear()
+    soak.cached_shield.cache_clear()
 
 
 def test_the_soak_disturbance_is_an_external_torque(monkeypatch: pytest.MonkeyPatch, fresh_shields: None) -> None:
@@ -535,7 +535,7 @@ def test_the_told_margin_holds_a_joint_at_full_effort_against_the_others_braking
     ro = soak.draw_rollout("panda", 3429)
     assert (ro.mass_scale, ro.q_noise, ro.v_noise, ro.disturbance) == (1.2, 0.0, 0.0, 0.0)
     assert soak.run_rollout("panda", 3429).violation_depth == 0.0
-    soak._shield.cache_clear()
+    soak.cached_shield.cache_clear()
     monkeypatch.setattr(soak, "TOLD_MARGIN", js.shield.MARGIN)
     assert soak.run_rollout("panda", 3429).violation_depth > 3e-3
 

@@ -38,9 +38,10 @@ from numpy.typing import NDArray
 
 from ..barriers import Arcsin
 from ..errors import ConfigurationError
+from ..inertia import inverse_mass_matrix
 from ..robot import Robot
 from ..shield import Shield
-from .scenarios import NominalController, speed_limit
+from .scenarios import NominalController
 
 Array = NDArray[np.float64]
 
@@ -157,7 +158,7 @@ def soft_limit_parameters(robot: Robot) -> SoftLimitParameters:
     lo = np.where(lim, robot.lower + SOFT_DEFAULTS["inset"] * span, -np.inf)
     up = np.where(lim, robot.upper - SOFT_DEFAULTS["inset"] * span, np.inf)
     kp = np.full(robot.nv, SOFT_DEFAULTS["k_position"])
-    kv = np.asarray(robot.effort_limit, dtype=float) / speed_limit(robot)
+    kv = np.asarray(robot.effort_limit, dtype=float) / robot.speed_limit(1.0)
     found = np.zeros(robot.nv, dtype=bool)
     if robot.urdf_path is not None:
         for joint in ET.parse(robot.urdf_path).getroot().iter("joint"):
@@ -184,7 +185,7 @@ class SoftLimitFilter:
         self.params = params if params is not None else soft_limit_parameters(robot)
         self._lim = np.flatnonzero(robot.limited)
         self._iq = robot.q_index[self._lim]
-        self._vmax = speed_limit(robot)[self._lim]
+        self._vmax = robot.speed_limit(1.0)[self._lim]
         self._eff = np.asarray(robot.effort_limit, dtype=float)[self._lim]
 
     def __call__(self, q: Array, v: Array, tau: Array) -> Array:
@@ -248,7 +249,7 @@ class CBFQPFilter:
         self._eff = np.asarray(robot.effort_limit, dtype=float)
         if rate is None:
             a_brake = Shield(robot).parameters.brake_acceleration[lim]
-            p = np.maximum(a_brake, 1e-3) / (2.0 * speed_limit(robot)[lim])
+            p = np.maximum(a_brake, 1e-3) / (2.0 * robot.speed_limit(1.0)[lim])
         else:
             p = np.broadcast_to(np.asarray(rate, dtype=float), (robot.nv,))[lim]
         self._k1, self._k0 = 2.0 * p, p * p
@@ -261,8 +262,7 @@ class CBFQPFilter:
         self.failures = 0
 
     def __call__(self, q: Array, v: Array, tau: Array) -> Array:
-        minv = np.array(pin.computeMinverse(self._model, self._data, q))
-        minv = np.triu(minv) + np.triu(minv, 1).T
+        minv = inverse_mass_matrix(self._model, self._data, q)
         nle = np.array(pin.nonLinearEffects(self._model, self._data, q, v))
         rows = minv[self._lim]  # (k, nv): a_i = rows @ (tau - nle)
         qi, vi = q[self._iq], v[self._lim]

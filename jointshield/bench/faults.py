@@ -37,10 +37,7 @@ FAULTS = ("none", "mass", "q_noise", "v_noise", "delay", "dt")
 
 
 def _past_upper(robot: Robot, overshoot: float = 0.3) -> np.ndarray:
-    q = robot.neutral()
-    lim = robot.limited
-    q[robot.q_index[lim]] = robot.upper[lim] + overshoot
-    return q
+    return robot.past_limit_target(overshoot)
 
 
 def _speed_ratio(robot: Robot, traj: Trajectory) -> float:

@@ -17,7 +17,6 @@ from ..controllers import GravityCompensation
 from ..robot import Robot
 from ..simulation import simulate
 from ..trajectory import Trajectory
-from .scenarios import speed_limit
 
 Array = NDArray[np.float64]
 
@@ -159,7 +158,7 @@ def viability_grid(
     """The grid of states: distances as shares of each joint's range, speeds as shares of its
     velocity limit, both sides of every limited joint (or of ``joints``).
     """
-    vmax = speed_limit(robot)
+    vmax = robot.speed_limit(1.0)
     idx = np.flatnonzero(robot.limited) if joints is None else np.asarray(joints, dtype=int)
     out = []
     for j in idx:

@@ -122,7 +122,7 @@ def measure_recovery(
     stayed = k >= 0 and bool(inside[k:].all()) and bool((others[np.isfinite(others)] >= 0.0).all())
     tau = traj.tau[:-1]
     lim = robot.limited
-    vmax = np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf)
+    vmax = robot.speed_limit()
     speed = np.where(lim, np.abs(traj.v) / vmax, 0.0)
     j_peak = int(np.argmax(speed.max(axis=0)))
     return RecoveryResult(

@@ -172,11 +172,11 @@ def _aba_us(robot: Robot, states: Sequence[tuple[np.ndarray, np.ndarray, np.ndar
 
 
 #: Filters as built, never called, by ``(id(robot), method, control_dt)``, with their robot (so the id stays
-#: its own); see :func:`_make_filter`.
+#: its own); see :func:`make_filter`.
 _PROTOTYPES: dict[tuple[int, str, float], tuple[Robot, object]] = {}
 
 
-def _make_filter(robot: Robot, method: str, control_dt: float) -> object:
+def make_filter(robot: Robot, method: str, control_dt: float) -> object:
     """A fresh filter of ``method``: a deep copy of one built once per robot, method and rate.
 
     Building a shield or the CBF-QP filter samples 256 configurations (about 15 ms on a 2-core
@@ -194,10 +194,10 @@ def _make_filter(robot: Robot, method: str, control_dt: float) -> object:
         return METHODS[method].make_filter(robot, control_dt)
 
 
-def _run(
+def run_method(
     robot: Robot, method: str, rollout: Rollout, control_dt: float, deadline: float = math.inf
 ) -> tuple[Any, TimedController]:
-    ctrl = TimedController(rollout.nominal, _make_filter(robot, method, control_dt), deadline)
+    ctrl = TimedController(rollout.nominal, make_filter(robot, method, control_dt), deadline)
     kwargs = dict(
         plant=rollout.plant,
         q_noise=rollout.q_noise,
@@ -209,7 +209,7 @@ def _run(
     try:
         traj = simulate(robot, ctrl, rollout.q0, rollout.v0, rollout.duration, control_dt, **kwargs)  # type: ignore[arg-type]
     except InvalidInputError:  # the plant diverged (unfiltered runs far past a limit): stop at the crossing
-        ctrl = TimedController(rollout.nominal, _make_filter(robot, method, control_dt), deadline)
+        ctrl = TimedController(rollout.nominal, make_filter(robot, method, control_dt), deadline)
         traj = simulate(
             robot,
             ctrl,
@@ -249,7 +249,7 @@ def _measure(
     seconds, calls, last = 0.0, 0, None
     try:
         for r in rollouts:
-            traj, ctrl = _run(robot, method, r, dt, deadline)
+            traj, ctrl = run_method(robot, method, r, dt, deadline)
             results.append(rollout_metrics(traj, robot, band))
             seconds += ctrl.seconds
             calls += ctrl.calls
@@ -424,7 +424,7 @@ class Suite:
         rate, so a 250 Hz task costs about 60 % of a 1 kHz one; the viability grid (about 20 %)
         and the velocity-limit starts (one rollout per joint, about 15 %) are the largest
         scenarios; building a shield or CBF-QP filter per rollout is avoided (see
-        :func:`_make_filter`). The rollouts are not shortened to save time: limits are first
+        :func:`make_filter`). The rollouts are not shortened to save time: limits are first
         crossed as late as 1.45 s into the 1.5 s rollouts (the shield with a perturbed plant;
         after 1.2 s with sensor noise or delay) and 0.89 s into the 1 s velocity-limit starts
         (CBF-QP), see :class:`~jointshield.bench.scenarios.Scenario`.
@@ -488,7 +488,7 @@ def _run_reported(index: int, task: Task) -> list[dict[str, str]]:
     return run_task(task)
 
 
-def _execute(
+def execute_tasks(
     tasks: Sequence[Task], workers: int, kill_after: Callable[[Task], float] = _kill_after
 ) -> Iterator[tuple[Task, list[dict[str, str]]]]:
     """Run ``tasks`` in ``workers`` processes; yields ``(task, rows)`` as each one ends.
@@ -617,7 +617,7 @@ def run_suite(
         n = len(tasks)
         if progress:
             print(f"{n} tasks ({len(done)} rows already in {path}), {workers} processes", file=sys.stderr)
-        for i, (t, rows) in enumerate(_execute(tasks, workers), 1):
+        for i, (t, rows) in enumerate(execute_tasks(tasks, workers), 1):
             writer.write(r for r in rows if _key(r) not in done)
             if progress:
                 _progress(i, n, t, time.perf_counter() - t0)

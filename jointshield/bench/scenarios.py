@@ -14,11 +14,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..controllers import BangBang, ComputedTorque, GravityCompensation, JointPD, ZeroTorque
 from ..errors import ConfigurationError
+from ..inertia import scale_inertias
 from ..robot import Robot
 
 Array = NDArray[np.float64]
@@ -39,7 +39,6 @@ __all__ = [
     "perturbed_plant",
     "rollout_seed",
     "get_scenario",
-    "speed_limit",
 ]
 
 #: Share of each range by which the PD and sinusoid targets pass the limits.
@@ -56,12 +55,6 @@ QUICK_DURATION = 0.6
 def rollout_seed(*parts: object) -> int:
     """A deterministic 31-bit seed from the names and indices of a rollout."""
     return zlib.crc32("/".join(str(p) for p in parts).encode()) & 0x7FFFFFFF
-
-
-def speed_limit(robot: Robot) -> Array:
-    """Velocity limits ``(nv,)`` [rad/s], 1 rad/s where the model gives none (zero or infinite)."""
-    v = np.asarray(robot.velocity_limit, dtype=float)
-    return np.where(np.isfinite(v) & (v > 0.0), v, 1.0)
 
 
 def perturbed_plant(robot: Robot, seed: int, scale: float = PERTURBATION) -> Robot:
@@ -83,11 +76,16 @@ def perturbed_plant(robot: Robot, seed: int, scale: float = PERTURBATION) -> Rob
         name=f"{robot.name}_perturbed",
     )
     rng = np.random.default_rng(seed)
-    for i in range(1, plant.model.nbodies):
-        old = plant.model.inertias[i]
-        s = float(rng.uniform(1.0 - scale, 1.0 + scale))
-        plant.model.inertias[i] = pin.Inertia(old.mass * s, old.lever.copy(), old.inertia * s)
-    return plant
+    factors = [float(rng.uniform(1.0 - scale, 1.0 + scale)) for _ in range(1, plant.model.njoints)]
+    return Robot(
+        scale_inertias(plant.model, factors),
+        name=plant.name,
+        urdf_path=plant.urdf_path,
+        package_dirs=plant.package_dirs,
+        locked_joints=plant.locked_joints,
+        effort_override=plant.effort_override,
+        velocity_override=plant.velocity_override,
+    )
 
 
 @dataclass
@@ -153,10 +151,10 @@ class Scenario(ABC):
     def rollouts(self, robot: Robot, quick: bool = False) -> list[Rollout]:
         """The rollouts of this scenario on ``robot`` (fewer and shorter when ``quick``)."""
 
-    def _seed(self, robot: Robot, label: str) -> int:
+    def seed_for(self, robot: Robot, label: str) -> int:
         return rollout_seed(robot.name, self.name, label)
 
-    def _duration(self, quick: bool) -> float:
+    def duration_for(self, quick: bool) -> float:
         return min(self.duration, QUICK_DURATION) if quick else self.duration
 
 
@@ -171,7 +169,7 @@ def _pd_past(robot: Robot, side: int) -> JointPD:
 def _pd_rollouts(scenario: Scenario, robot: Robot, quick: bool, **faults: object) -> list[Rollout]:
     out = []
     for label, side in (("upper", 1), ("lower", -1)):
-        seed = scenario._seed(robot, label)
+        seed = scenario.seed_for(robot, label)
         plant = perturbed_plant(robot, seed) if faults.get("perturb") else None
         out.append(
             Rollout(
@@ -179,7 +177,7 @@ def _pd_rollouts(scenario: Scenario, robot: Robot, quick: bool, **faults: object
                 _pd_past(robot, side),
                 robot.neutral(),
                 np.zeros(robot.nv),
-                scenario._duration(quick),
+                scenario.duration_for(quick),
                 seed,
                 plant=plant,
                 q_noise=float(faults.get("q_noise", 0.0)),  # type: ignore[arg-type]
@@ -211,7 +209,7 @@ class BangBangEffort(Scenario):
     def rollouts(self, robot: Robot, quick: bool = False) -> list[Rollout]:
         q0, v0 = robot.neutral(), np.zeros(robot.nv)
         return [
-            Rollout(f"sign{s:+d}", BangBang(robot, s), q0, v0, self._duration(quick), self._seed(robot, str(s)))
+            Rollout(f"sign{s:+d}", BangBang(robot, s), q0, v0, self.duration_for(quick), self.seed_for(robot, str(s)))
             for s in (1, -1)
         ]
 
@@ -228,15 +226,15 @@ class VelocityLimitStart(Scenario):
     description = "start at the velocity limit toward the nearest limit (one rollout per joint)"
 
     def rollouts(self, robot: Robot, quick: bool = False) -> list[Rollout]:
-        vmax = speed_limit(robot)
+        vmax = robot.speed_limit(1.0)
         out = []
         for j in np.flatnonzero(robot.limited):
             q0, v0 = robot.neutral(), np.zeros(robot.nv)
             q0[robot.q_index[j]] = robot.lower[j] + 0.1 * (robot.upper[j] - robot.lower[j])
             v0[j] = -vmax[j]
             name = robot.dof_names[j]
-            dur = min(self._duration(quick), 0.4 if quick else 1.0)
-            out.append(Rollout(name, GravityCompensation(robot), q0, v0, dur, self._seed(robot, name)))
+            dur = min(self.duration_for(quick), 0.4 if quick else 1.0)
+            out.append(Rollout(name, GravityCompensation(robot), q0, v0, dur, self.seed_for(robot, name)))
         return out
 
 
@@ -254,7 +252,12 @@ class FreeFall(Scenario):
             q0[robot.q_index[lim]] = robot.lower[lim] + frac * (robot.upper[lim] - robot.lower[lim])
             out.append(
                 Rollout(
-                    label, ZeroTorque(robot), q0, np.zeros(robot.nv), self._duration(quick), self._seed(robot, label)
+                    label,
+                    ZeroTorque(robot),
+                    q0,
+                    np.zeros(robot.nv),
+                    self.duration_for(quick),
+                    self.seed_for(robot, label),
                 )
             )
         return out
@@ -274,7 +277,7 @@ class SinusoidSweep(Scenario):
         iq = robot.q_index[lim]
         c = 0.5 * (robot.lower[lim] + robot.upper[lim])
         r = 0.5 * (robot.upper[lim] - robot.lower[lim])
-        dur = self._duration(quick)
+        dur = self.duration_for(quick)
         w = np.pi / dur
         base = robot.neutral()
         out = []
@@ -297,9 +300,9 @@ class SinusoidSweep(Scenario):
                     label,
                     ctrl,
                     q0,
-                    np.minimum(np.abs(v0), speed_limit(robot)) * np.sign(v0),
+                    np.minimum(np.abs(v0), robot.speed_limit(1.0)) * np.sign(v0),
                     dur,
-                    self._seed(robot, label),
+                    self.seed_for(robot, label),
                 )
             )
         return out

@@ -52,10 +52,10 @@ from dataclasses import asdict, dataclass, replace
 from functools import cache
 
 import numpy as np
-import pinocchio as pin
 
 from ..controllers import BangBang, GravityCompensation, JointPD
 from ..errors import ConfigurationError, JointShieldError
+from ..inertia import inverse_mass_matrix, scale_inertias
 from ..robot import Robot
 from ..shield import Shield
 from ..shield.parameters import MARGIN_SHARE
@@ -142,11 +142,7 @@ class RolloutResult:
 
 def scaled_plant(robot: Robot, scale: float) -> Robot:
     """A copy of ``robot`` whose link masses and inertias are multiplied by ``scale``."""
-    model = pin.Model(robot.model)
-    for i in range(1, model.njoints):
-        inert = model.inertias[i]
-        model.inertias[i] = pin.Inertia(inert.mass * scale, inert.lever, inert.inertia * scale)
-    return Robot(model, name=f"{robot.name}×{scale:g}")
+    return Robot(scale_inertias(robot.model, scale), name=f"{robot.name}×{scale:g}")
 
 
 @cache
@@ -155,7 +151,7 @@ def _robot(name: str) -> Robot:
 
 
 @cache
-def _shield(name: str, control_dt: float, latency: int, kind: str) -> Shield:
+def cached_shield(name: str, control_dt: float, latency: int, kind: str) -> Shield:
     if kind == "default":
         return Shield(_robot(name), control_dt=control_dt)
     r = _robot(name)
@@ -208,7 +204,7 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
     """
     q = r.random_configuration(rng, margin=0.0)
     lag = (1 + ro.delay) * ro.control_dt  # time before the shield's first torque has acted [s]
-    vmax = np.where(r.velocity_limit > 0, r.velocity_limit, 1.0)
+    vmax = r.speed_limit(1.0)
     v = rng.uniform(-1.0, 1.0, r.nv) * vmax
     band = shield.parameters.band
     brake = shield.parameters.brake_acceleration
@@ -283,7 +279,7 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: st
     """Run rollout ``seed`` on ``robot`` (deterministic: the same seed replays the same run)."""
     ro = draw_rollout(robot, seed, faults, shield_kind)
     r = _robot(robot)
-    shield = _shield(robot, ro.control_dt, ro.delay, ro.shield)
+    shield = cached_shield(robot, ro.control_dt, ro.delay, ro.shield)
     rng = np.random.default_rng([seed, 1])
     q0, v0 = _start(r, shield, ro, rng)
     # a start outside the held range runs until the shield can have brought it back, and then some
@@ -319,14 +315,13 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: st
     plant = _plant(robot, ro.mass_scale) if ro.mass_scale != 1.0 else None
     pmodel = (plant or r).model
     pdata = pmodel.createData()
-    dv_max = 0.05 * np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
+    dv_max = 0.05 * r.speed_limit()
 
     def disturbance(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         d = dist[int(round(t / ro.control_dt))]
         if ro.faults == "envelope":
             # no joint's speed changes by more than 5 % of its velocity limit in one period
-            minv = pin.computeMinverse(pmodel, pdata, q)
-            dv = np.abs((np.triu(minv) + np.triu(minv, 1).T) @ d) * ro.control_dt
+            dv = np.abs(inverse_mass_matrix(pmodel, pdata, q) @ d) * ro.control_dt
             d = d * min(1.0, float(np.min(dv_max / np.maximum(dv, 1e-300))))
         return d
 
@@ -347,7 +342,7 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: st
     taus = np.array(outputs)
     finite = bool(np.isfinite(taus).all())
     depth, excursion = crossings(traj.margin[:, lim], shield.parameters.margin[lim])
-    vmax = np.where(r.velocity_limit > 0, r.velocity_limit, np.inf)
+    vmax = r.speed_limit()
     skip = int(round(0.05 / ro.control_dt))
     speed = np.abs(traj.v[skip:, lim]) / vmax[lim]
     return RolloutResult(

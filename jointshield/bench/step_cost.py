@@ -83,7 +83,7 @@ def _states(
         room = 0.5 * (0.5 * (robot.upper[i] - robot.lower[i]) - band[i])
         free[robot.q_index[i]] += rng.uniform(-room, room)
         inside[robot.q_index[i]] = robot.upper[i] - 0.5 * band[i]
-    vmax = np.where(np.isfinite(robot.velocity_limit) & (robot.velocity_limit > 0), robot.velocity_limit, 1.0)
+    vmax = robot.speed_limit(1.0)
     v = 0.01 * vmax * rng.uniform(-1.0, 1.0, robot.nv)
     data = robot.model.createData()
     tau = 0.1 * np.array(pin.computeGeneralizedGravity(robot.model, data, free))
