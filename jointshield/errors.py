@@ -13,6 +13,19 @@ def _choices(values: Iterable[object], limit: int = 40) -> str:
     return shown
 
 
+__all__ = [
+    "ActuationError",
+    "ConfigurationError",
+    "InvalidInputError",
+    "JointShieldError",
+    "LimitsError",
+    "OutsideLimitsError",
+    "RobotLoadError",
+    "UnknownJointError",
+    "UnknownRobotError",
+]
+
+
 class JointShieldError(Exception):
     """Base class of every error raised by jointshield."""
 

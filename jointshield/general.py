@@ -45,7 +45,13 @@ from .robot import Robot
 
 Array = NDArray[np.float64]
 
-__all__ = ["GeneralShield", "Plant", "PinocchioPlant", "PointMassPlant", "ShieldState"]
+__all__ = [
+    "GeneralShield",
+    "PinocchioPlant",
+    "Plant",
+    "PointMassPlant",
+    "ShieldState",
+]
 
 Actuation = Array | Callable[[Array], Array] | None
 

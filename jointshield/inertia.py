@@ -8,6 +8,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import ConfigurationError
+
 Array = NDArray[np.float64]
 
 __all__ = ["inverse_mass_matrix", "mass_matrix", "scale_inertias", "symmetric"]
@@ -34,8 +36,13 @@ def scale_inertias(model: pin.Model, factors: ArrayLike) -> pin.Model:
     """A copy of ``model`` whose link masses and rotational inertias are multiplied by
     ``factors``: one number for every link, or one per joint ``(njoints - 1,)``.
     """
+    f = np.asarray(factors, dtype=float)
+    if f.ndim > 1 or (f.ndim == 1 and f.shape != (model.njoints - 1,)) or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ConfigurationError(
+            f"inertia factors must be one positive number or {model.njoints - 1} (one per joint); got {f.tolist()}"
+        )
+    f = np.broadcast_to(f, (model.njoints - 1,))
     out = pin.Model(model)
-    f = np.broadcast_to(np.asarray(factors, dtype=float), (model.njoints - 1,))
     for i in range(1, out.njoints):
         inert = out.inertias[i]
         out.inertias[i] = pin.Inertia(inert.mass * float(f[i - 1]), inert.lever.copy(), inert.inertia * float(f[i - 1]))

@@ -46,8 +46,8 @@ from .scenarios import NominalController
 Array = NDArray[np.float64]
 
 __all__ = [
-    "METHODS",
     "CBFQPFilter",
+    "METHODS",
     "Method",
     "SoftLimitFilter",
     "SoftLimitParameters",

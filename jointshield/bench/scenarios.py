@@ -25,20 +25,20 @@ Array = NDArray[np.float64]
 NominalController = Callable[[float, Array, Array], Array]
 
 __all__ = [
-    "SCENARIOS",
     "BangBangEffort",
     "Delay",
     "FreeFall",
     "PDPastLimits",
     "PerturbedPlant",
     "Rollout",
+    "SCENARIOS",
     "Scenario",
     "SensorNoise",
     "SinusoidSweep",
     "VelocityLimitStart",
+    "get_scenario",
     "perturbed_plant",
     "rollout_seed",
-    "get_scenario",
 ]
 
 #: Share of each range by which the PD and sinusoid targets pass the limits.

@@ -253,8 +253,10 @@ class Shield:
         halfrange = 0.5 * (up - lo)
         center = 0.5 * (lo + up)
         self.barrier: Barrier = barrier if barrier is not None else Banded(band / halfrange)
-        self._terms = BarrierTerms(self.barrier, center, halfrange, band, self.gain * np.sqrt(m_max))
-        self._envelope = Envelope(
+        #: The per-joint barrier maps.
+        self.terms = BarrierTerms(self.barrier, center, halfrange, band, self.gain * np.sqrt(m_max))
+        #: The speed envelope.
+        self.envelope = Envelope(
             iv,
             center,
             band,
@@ -265,7 +267,7 @@ class Shield:
             np.array(p.speed_limit),
             self.control_dt,
             self.govern_velocity,
-            self._terms.banded,
+            self.terms.banded,
         )
         self._m_ref = m_max
         self._margin = np.array(p.margin[iv])
@@ -287,13 +289,13 @@ class Shield:
         r"""Depth :math:`\sigma` into the nearest band per limited DoF, ``(n_limited,)``:
         ``<= 0`` outside the bands, 1 at the limit, ``> 1`` beyond it.
         """
-        return self._terms.depth(vector(q, self.robot.nq, "q")[self._iq])
+        return self.terms.depth(vector(q, self.robot.nq, "q")[self._iq])
 
     def barrier_terms(self, q: ArrayLike) -> tuple[Array, Array, Array]:
         r"""Return :math:`(f, f', f'')` of the per-joint maps, each ``(nv,)`` [zeros on DoFs
         that are not shielded]. Depths beyond ``SIGMA_MAX`` are evaluated at ``SIGMA_MAX``.
         """
-        f, f1, f2 = self._terms.values(vector(q, self.robot.nq, "q")[self._iq])
+        f, f1, f2 = self.terms.values(vector(q, self.robot.nq, "q")[self._iq])
         return self._scatter(f), self._scatter(f1), self._scatter(f2)
 
     def _scatter(self, x: Array) -> Array:
@@ -346,8 +348,8 @@ class Shield:
         qa, va, ta = self._check(q, v, tau_nominal)
         if ta is None:  # pragma: no cover - _check returns a torque when given one
             raise InvalidInputError("tau_nominal is required")
-        sig = self._terms.depth(qa[self._iq])
-        if self._terms.banded and sig.max() <= 0.0:
+        sig = self.terms.depth(qa[self._iq])
+        if self.terms.banded and sig.max() <= 0.0:
             tau = self._transparent(qa, va, ta)
             if tau is not None:
                 return tau
@@ -358,8 +360,8 @@ class Shield:
         velocity limit over the next period, else ``None`` (the full step decides).
         """
         tau_c = np.minimum(np.maximum(tau, self._neg_effort), self._effort) if self.clip else tau.copy()
-        vr = self._envelope.velocity_rows
-        cap = self._envelope.speed_limit
+        vr = self.envelope.velocity_rows
+        cap = self.envelope.speed_limit
         if not self.govern_velocity or not vr.size:
             return tau_c
         if not (np.abs(v[vr]) + self._a_bound[vr] * self.control_dt > cap[vr]).any():
@@ -391,15 +393,15 @@ class Shield:
         if tau is None:  # pragma: no cover - every caller passes a torque
             raise InvalidInputError("tau_nominal is required")
         iv, ql = self._iv, q[self._iq]
-        sig = self._terms.depth(ql) if sig is None else sig
+        sig = self.terms.depth(ql) if sig is None else sig
         f1 = f2 = None
-        if not self._terms.banded or sig.max() > 0.0:
-            f1, f2 = self._terms.slopes(ql, sig)
+        if not self.terms.banded or sig.max() > 0.0:
+            f1, f2 = self.terms.slopes(ql, sig)
         self._check_outside(ql, sig)
         tau_in = self._input(tau, v[iv], sig, f1)
         solve = self.dynamics.dense if dense else self.dynamics.fast
         tau_out, a = solve(q, v, tau_in, f1, f2)
-        rows = self._envelope.rows(ql, v, sig, f1, self._gather_rate(q, v))
+        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v))
         vn = v[rows.dof] + a[rows.dof] * self.control_dt
         over = self.clip and bool((np.abs(tau_out) > self._effort).any())
         if over or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
@@ -413,7 +415,7 @@ class Shield:
         """With ``outside="raise"``: :class:`OutsideLimitsError` for joints past their URDF limit."""
         if self.outside != "raise":
             return
-        past = sig >= 1.0 + self._margin / self._terms.band
+        past = sig >= 1.0 + self._margin / self.terms.band
         if past.any():
             j, iv = np.flatnonzero(past), self._iv
             raise OutsideLimitsError(
@@ -427,7 +429,7 @@ class Shield:
         r"""The complete metric :math:`\tilde M(q) = M(q) + J^\top J`, ``(nv, nv)`` [kg·m²]."""
         qa = vector(q, self.robot.nq, "q")
         ql = qa[self._iq]
-        return self.dynamics.metric(qa, self._terms.slopes(ql, self._terms.depth(ql))[0])
+        return self.dynamics.metric(qa, self.terms.slopes(ql, self.terms.depth(ql))[0])
 
     def energy(self, q: ArrayLike, v: ArrayLike) -> float:
         r"""Energy of the complete system :math:`E = \tfrac12 \dot q^\top \tilde M \dot q + V(q)` [J]."""
