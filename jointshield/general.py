@@ -42,6 +42,7 @@ from .errors import ActuationError, ConfigurationError, InvalidInputError
 from .inertia import mass_matrix
 from .maps import FD_STEP, MapSet, ProperMap
 from .robot import Robot
+from .validation import vector
 
 Array = NDArray[np.float64]
 
@@ -289,13 +290,7 @@ class GeneralShield:
 
     # ------------------------------------------------------------------ checks
     def _state(self, q: ArrayLike, v: ArrayLike, t: float) -> tuple[Array, Array]:
-        qq = np.array(q, dtype=float)
-        vv = np.array(v, dtype=float)
-        for name, x in (("q", qq), ("v", vv)):
-            if x.shape != (self.nv,):
-                raise InvalidInputError(f"{name} must have shape ({self.nv},); got {x.shape}")
-            if not np.all(np.isfinite(x)):
-                raise InvalidInputError(f"{name} must be finite; got {x.tolist()}")
+        qq, vv = vector(q, self.nv, "q"), vector(v, self.nv, "v")
         out = self.maps.outside(qq, t)
         if out:
             raise InvalidInputError(f"q={qq.tolist()} is outside the region of map(s) {', '.join(map(repr, out))}")

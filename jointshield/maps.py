@@ -29,7 +29,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .barriers import Atanh, Barrier
-from .errors import ConfigurationError, InvalidInputError
+from .errors import ConfigurationError
+from .validation import vector
 
 Array = NDArray[np.float64]
 
@@ -47,15 +48,6 @@ __all__ = [
 
 #: Relative step of the central finite differences [-].
 FD_STEP = 1e-5
-
-
-def _vector(x: ArrayLike, nv: int, what: str) -> Array:
-    arr = np.array(x, dtype=float)
-    if arr.shape != (nv,):
-        raise InvalidInputError(f"{what} must have shape ({nv},); got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{what} must be finite; got {arr!r}")
-    return arr
 
 
 class ProperMap(ABC):
@@ -153,7 +145,7 @@ class ProperMap(ABC):
         ConfigurationError
             When they differ by more than ``rtol`` relative to their size.
         """
-        qq = _vector(q, self.nv, "q")
+        qq = vector(q, self.nv, "q")
         g_an, h_an = self.gradient(qq, t), self.hessian(qq, t)
         g_fd = ProperMap.gradient(self, qq, t)
         h = self._h(qq)
