@@ -520,7 +520,7 @@ def test_the_soak_disturbance_is_an_external_torque(monkeypatch: pytest.MonkeyPa
     # Rollout panda 1237, with the default margin: panda_joint2 is held at full effort on the
     # heavier plant. A disturbance on the command is clipped with the saturated torque, a steady
     # push out (the wide profile); the envelope's, an external torque, is not.
-    monkeypatch.setattr(soak, "TOLD_MARGIN", js.shield.MARGIN)
+    monkeypatch.setattr(soak, "TOLD_MARGIN", js.shield.parameters.MARGIN)
     assert soak.run_rollout("panda", 1237, "wide").violation_depth > 1e-3
     assert soak.run_rollout("panda", 1237).violation_depth == 0.0
 
@@ -536,7 +536,7 @@ def test_the_told_margin_holds_a_joint_at_full_effort_against_the_others_braking
     assert (ro.mass_scale, ro.q_noise, ro.v_noise, ro.disturbance) == (1.2, 0.0, 0.0, 0.0)
     assert soak.run_rollout("panda", 3429).violation_depth == 0.0
     soak.cached_shield.cache_clear()
-    monkeypatch.setattr(soak, "TOLD_MARGIN", js.shield.MARGIN)
+    monkeypatch.setattr(soak, "TOLD_MARGIN", js.shield.parameters.MARGIN)
     assert soak.run_rollout("panda", 3429).violation_depth > 3e-3
 
 
