@@ -2,15 +2,23 @@
 
 Every subcommand returns an exit status; errors raised as
 :class:`~jointshield.errors.JointShieldError` print ``error: <message>`` to stderr and give 2.
+
+This module builds every argument parser of the package, one function per command line:
+:func:`main_parser` (``jointshield``), :func:`view_parser` (``jointshield view``),
+:func:`bench_parser` (``jointshield bench``, ``python -m jointshield.bench``) and the parsers of
+``python -m jointshield.bench.soak``, ``.recovery``, ``.faults`` and ``.step_cost``. The tools
+import it in their ``main``; it imports them only inside the functions that need them.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -21,7 +29,16 @@ from .shield import Shield
 from .simulation import simulate
 from .trajectory import Trajectory
 
-__all__ = ["main"]
+__all__ = [
+    "bench_parser",
+    "faults_parser",
+    "main",
+    "main_parser",
+    "recovery_parser",
+    "soak_parser",
+    "step_cost_parser",
+    "view_parser",
+]
 
 CONTROLLERS = ("pd", "gravity", "zero", "bangbang")
 TARGETS = ("upper", "lower", "mid")
@@ -193,6 +210,17 @@ def _rest(args: Sequence[str]) -> list[str]:
     return rest[1:] if rest[:1] == ["--"] else rest
 
 
+def _forward(tool: Callable[..., int], args: argparse.Namespace, **kwargs: str) -> int:
+    """Hand the remaining arguments to a sub-tool's ``main``.
+
+    The exit of the sub-tool's parser (``--help``, a usage error) gives the exit status.
+    """
+    try:
+        return int(tool(_rest(args.args), **kwargs))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     try:
         viz = importlib.import_module("jointshield.viz")
@@ -200,16 +228,18 @@ def _cmd_view(args: argparse.Namespace) -> int:
         raise ConfigurationError(
             f"'jointshield view' needs jointshield.viz, which could not be imported: {exc}"
         ) from exc
-    return int(viz.view_main(_rest(args.args)))
+    return _forward(viz.view_main, args)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench.runner import main as bench_main
 
-    return int(bench_main(_rest(args.args)))
+    return _forward(bench_main, args, prog="jointshield bench")
 
 
-def _parser() -> argparse.ArgumentParser:
+# ---------------------------------------------------------------------- parsers
+def main_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``jointshield``; ``view`` and ``bench`` hand their arguments on."""
     parser = argparse.ArgumentParser(prog="jointshield", description="Joint limits that hold under torque control.")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -251,6 +281,120 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def view_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``jointshield view`` (:func:`jointshield.viz.view_main`)."""
+    p = argparse.ArgumentParser(
+        prog="jointshield view",
+        description="Export trajectories (.npz) to a self-contained HTML animation and/or a figure.",
+    )
+    p.add_argument("runs", nargs="+", help="trajectory files written by Trajectory.save (.npz)")
+    p.add_argument("--robot", help="robot name, profile or URDF (default: the trajectory's meta['robot'])")
+    p.add_argument("--html", help="write the HTML animation here")
+    p.add_argument("--plot", help="write the figure here (.png, .svg or .pdf)")
+    p.add_argument("--fps", type=float, default=30.0, help="animation frames per second (default 30)")
+    p.add_argument("--no-shield", action="store_true", help="draw no bands and no energy (no default Shield)")
+    return p
+
+
+def bench_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    """Return the parser of the benchmark (:func:`jointshield.bench.runner.main`).
+
+    ``prog`` names the command (default ``python -m jointshield.bench``; ``jointshield bench``).
+    """
+    from .bench.runner import TASK_TIMEOUT, VIABILITY
+    from .bench.scenarios import SCENARIOS
+
+    parser = argparse.ArgumentParser(
+        prog=prog or "python -m jointshield.bench",
+        description="Joint-limit benchmark of jointshield against baselines.",
+    )
+    parser.add_argument("--quick", action="store_true", help="three robots, 1 kHz, short rollouts (under a minute)")
+    parser.add_argument("--robots", nargs="+", help="example names, profiles or URDF paths (default: all)")
+    parser.add_argument("--scenarios", nargs="+", help=f"scenarios (default all): {', '.join([*SCENARIOS, VIABILITY])}")
+    parser.add_argument("--rates", nargs="+", type=float, help="control rates [Hz] (default 1000 250; quick 1000)")
+    parser.add_argument("--out", type=Path, default=Path("bench-results"), help="output directory")
+    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument(
+        "--task-timeout",
+        type=float,
+        default=TASK_TIMEOUT,
+        metavar="SECONDS",
+        help=f"wall-clock budget of one robot × scenario × rate task [s] (default {TASK_TIMEOUT:g}; inf: none); "
+        "methods still running past it are recorded with status 'timeout'",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def _summary(module: ModuleType) -> str:
+    """The first line of a module's docstring."""
+    return (module.__doc__ or "").splitlines()[0]
+
+
+def soak_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.soak`` (:func:`jointshield.bench.soak.main`)."""
+    from .bench import soak
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.soak", description=_summary(soak))
+    parser.add_argument("--robots", nargs="+", default=["panda", "ur5", "ur10", "xarm7"], help="example robot names")
+    parser.add_argument("--rollouts", type=int, default=1000, help="rollouts per robot")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
+    parser.add_argument("--seed", type=int, default=0, help="rollout i of a robot uses seed SEED + i")
+    parser.add_argument("--faults", choices=soak.FAULT_PROFILES, default="envelope", help="fault profile (see above)")
+    parser.add_argument(
+        "--shield",
+        choices=soak.SHIELD_KINDS,
+        default="told",
+        help="told: latency, inertia_error and margin; default: Shield(robot)",
+    )
+    parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
+    parser.add_argument(
+        "--list", action="store_true", help="print every violating or non-finite rollout, and every start excursion"
+    )
+    return parser
+
+
+def recovery_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.recovery`` (:func:`jointshield.bench.recovery.main`)."""
+    from .bench import recovery
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.recovery", description=_summary(recovery))
+    parser.add_argument("--robots", nargs="+", default=list(recovery.DEFAULT_ROBOTS), help="example robot names")
+    parser.add_argument("--past", type=float, default=0.05, help="distance beyond the limit [rad]")
+    parser.add_argument("--share", type=float, default=0.0, help="share of the range added to --past")
+    parser.add_argument("--sides", nargs="+", default=["upper", "lower"], choices=["upper", "lower"])
+    parser.add_argument("--duration", type=float, default=1.5, help="length of each run [s]")
+    parser.add_argument("--control-dt", type=float, default=1e-3, help="control period [s]")
+    parser.add_argument("--json", action="store_true", help="print one JSON object per run instead of the table")
+    return parser
+
+
+def faults_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.faults`` (:func:`jointshield.bench.faults.main`)."""
+    from .bench import faults
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.faults", description=_summary(faults))
+    parser.add_argument("what", choices=["velocity", "faults", "chatter"])
+    parser.add_argument("--robots", nargs="+", default=list(faults.DEFAULT_ROBOTS), help="example robot names")
+    parser.add_argument("--settle", type=float, default=1.0, help="chatter: approach transient to skip [s]")
+    parser.add_argument("--duration", type=float, default=2.0, help="chatter: length of each run [s]")
+    parser.add_argument("--wide", action="store_true", help="faults: larger noise and finer inertia levels")
+    parser.add_argument("--figure", default=None, help="chatter: write a figure of Δτ/effort over time here")
+    return parser
+
+
+def step_cost_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.step_cost`` (:func:`jointshield.bench.step_cost.main`)."""
+    from .bench import step_cost
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.step_cost", description=_summary(step_cost))
+    parser.add_argument("--robots", nargs="+", default=list(step_cost.DEFAULT_ROBOTS), help="robot names")
+    parser.add_argument("--repeat", type=int, default=7, help="timeit rounds (best kept)")
+    parser.add_argument("--number", type=int, default=None, help="calls per round (default automatic)")
+    parser.add_argument("--json", action="store_true", help="print JSON records instead of a table")
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line.
 
@@ -264,10 +408,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         Exit status: 0 on success, 2 on a jointshield error or a usage error.
     """
-    parser = _parser()
+    parser = main_parser()
     args_list = sys.argv[1:] if argv is None else list(argv)
-    if args_list and args_list[0] in ("view", "bench") and len(args_list) > 1 and args_list[1] not in ("-h", "--help"):
-        # these hand every remaining argument, options included, to their own parser
+    if args_list and args_list[0] in ("view", "bench"):
+        # these hand every remaining argument, options and --help included, to their own parser
         args_list = [args_list[0], "--", *args_list[1:]]
     try:
         args = parser.parse_args(args_list)

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import importlib
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import jointshield as js
+from jointshield import cli
 from jointshield.cli import main
 
 
@@ -99,3 +104,106 @@ def test_view_delegates_to_the_viewer(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["view", str(run), "--robot", "planar3", "--plot", str(figure)]) == 0
     assert figure.is_file() and figure.stat().st_size > 1000
     assert main(["view", str(tmp_path / "missing.npz"), "--robot", "planar3", "--plot", str(figure)]) == 2
+
+
+# ---------------------------------------------------------------------------------------------- parsers
+SUBCOMMAND_FLAGS = {
+    "demo": ["--output-dir", "--no-html", "--kp"],
+    "simulate": ["--controller", "--target", "--output"],
+    "info": ["--control-dt", "robot"],
+    "view": ["--html", "--plot", "--fps", "--no-shield", "runs"],
+    "bench": ["--quick", "--scenarios", "--task-timeout", "--no-progress"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(SUBCOMMAND_FLAGS))
+def test_every_subcommand_has_its_own_help(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    for flag in ("--help", "-h"):
+        assert main([command, flag]) == 0
+        out = capsys.readouterr().out
+        assert out.startswith(f"usage: jointshield {command} [-h]")
+        for name in SUBCOMMAND_FLAGS[command]:
+            assert name in out, f"'jointshield {command} {flag}' does not mention {name}:\n{out}"
+        assert "arguments for the" not in out  # not the placeholder of a forwarding subparser
+
+
+def test_view_and_bench_help_is_the_tools_own(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["view", "--help"]) == 0
+    assert capsys.readouterr().out == cli.view_parser().format_help()
+    assert main(["bench", "-h"]) == 0
+    assert capsys.readouterr().out == cli.bench_parser("jointshield bench").format_help()
+    # options before --help are handed on too, as before
+    assert main(["bench", "--quick", "--help"]) == 0
+    assert "--task-timeout" in capsys.readouterr().out
+
+
+def test_forwarded_usage_errors_return_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["view"]) == 2
+    assert "the following arguments are required: runs" in capsys.readouterr().err
+    assert main(["view", str(tmp_path / "run.npz")]) == 2  # neither --html nor --plot
+    assert "nothing to do" in capsys.readouterr().err
+    assert main(["bench", "--jobs", "x"]) == 2
+    assert "jointshield bench: error: argument --jobs: invalid int value: 'x'" in capsys.readouterr().err
+
+
+TOOLS = [
+    ("jointshield.bench.runner", cli.bench_parser, "python -m jointshield.bench", "--task-timeout"),
+    ("jointshield.bench.soak", cli.soak_parser, "python -m jointshield.bench.soak", "--rollouts"),
+    ("jointshield.bench.recovery", cli.recovery_parser, "python -m jointshield.bench.recovery", "--past"),
+    ("jointshield.bench.faults", cli.faults_parser, "python -m jointshield.bench.faults", "--wide"),
+    ("jointshield.bench.step_cost", cli.step_cost_parser, "python -m jointshield.bench.step_cost", "--repeat"),
+    ("jointshield.viz.view", cli.view_parser, "jointshield view", "--html"),
+]
+
+
+@pytest.mark.parametrize(("module", "builder", "prog", "flag"), TOOLS, ids=[t[0] for t in TOOLS])
+def test_each_tool_takes_its_parser_from_the_cli(
+    module: str, builder, prog: str, flag: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tool = importlib.import_module(module)
+    tool_main = tool.view_main if module.endswith(".view") else tool.main
+    with pytest.raises(SystemExit) as exc:
+        tool_main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert out == builder().format_help()
+    assert out.startswith(f"usage: {prog} [-h]") and flag in out
+
+
+def test_tool_parsers_keep_their_defaults() -> None:
+    soak = cli.soak_parser().parse_args([])
+    assert (soak.robots, soak.rollouts, soak.seed, soak.faults, soak.shield, soak.replay, soak.list) == (
+        ["panda", "ur5", "ur10", "xarm7"], 1000, 0, "envelope", "told", None, False
+    )  # fmt: skip
+    assert soak.jobs == (os.cpu_count() or 1)
+    rec = cli.recovery_parser().parse_args([])
+    assert (rec.past, rec.share, rec.sides, rec.duration, rec.control_dt, rec.json) == (
+        0.05, 0.0, ["upper", "lower"], 1.5, 1e-3, False
+    )  # fmt: skip
+    faults = cli.faults_parser().parse_args(["chatter"])
+    assert (faults.what, faults.settle, faults.duration, faults.wide, faults.figure) == (
+        "chatter",
+        1.0,
+        2.0,
+        False,
+        None,
+    )
+    cost = cli.step_cost_parser().parse_args([])
+    assert (cost.robots, cost.repeat, cost.number, cost.json) == (["panda", "ur5", "talos_reduced"], 7, None, False)
+    bench = cli.bench_parser().parse_args([])
+    assert (bench.quick, bench.out, bench.jobs, bench.task_timeout) == (False, Path("bench-results"), None, 120.0)
+    view = cli.view_parser().parse_args(["a.npz"])
+    assert (view.runs, view.robot, view.html, view.plot, view.fps, view.no_shield) == (
+        ["a.npz"], None, None, None, 30.0, False
+    )  # fmt: skip
+
+
+def test_importing_the_cli_imports_no_tool() -> None:
+    root = Path(js.__file__).resolve().parents[1]
+    code = (
+        "import sys, jointshield.cli; "
+        "print(sorted(m for m in sys.modules if m.startswith(('jointshield.bench', 'matplotlib', 'meshcat'))))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, check=True)
+    assert out.stdout.strip() == "[]"

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -181,6 +184,42 @@ def test_export_errors_and_no_mutation(tmp_path: Path, planar: js.Robot, planar_
     assert not hasattr(planar.model, "jointshield")
 
 
+PLAYER_FILES = ("player.html", "player.css", "player.js")
+
+
+def test_player_files_are_package_data(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
+    files = {name: resources.files("jointshield.viz").joinpath(name) for name in PLAYER_FILES}
+    for name, f in files.items():
+        assert f.is_file(), f"{name} is not shipped in the jointshield.viz package"
+    html = tmp_path / "p.html"
+    viz.export_html(planar, planar_run, html, compress=False, title="planar & <co>")
+    text = html.read_text(encoding="utf-8")
+    script, style = (files[n].read_text(encoding="utf-8") for n in ("player.js", "player.css"))
+    assert "document.body.dataset.ready" in script and ".js-label" in style
+    # the page is player.html with its fields filled: the player's style and script verbatim, no field left
+    assert f"<style>\n{style}</style>" in text
+    assert f"<script>\n\n{script}\n</script>\n</body>" in text
+    assert "<title>planar &amp; &lt;co></title>" in text
+    template = files["player.html"].read_text(encoding="utf-8")
+    fields = re.findall(r"\{(\w+)\}", template)
+    assert sorted(fields) == ["animation", "data", "player", "scene", "style", "title", "viewer_js"]
+    assert not re.search(r"\{(" + "|".join(fields) + r")\}", text)
+    head = template[: template.index("{title}")]
+    assert text.startswith(head)
+
+
+def test_public_names_and_lazy_matplotlib() -> None:
+    assert viz.__all__ == sorted(viz.__all__)
+    assert {"ExportResult", "export_html", "plot", "view_main", "BAND_COLOR", "LIMIT_COLOR"} <= set(viz.__all__)
+    for name in viz.__all__:
+        assert getattr(viz, name) is not None
+    root = Path(js.__file__).resolve().parents[1]
+    code = "import sys, jointshield.viz; print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))"
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 # ---------------------------------------------------------------------------------------------- figures
 def _patch_y(patch) -> tuple[float, float]:
     ys = patch.get_path().transformed(patch.get_patch_transform()).vertices[:, 1]
@@ -237,6 +276,18 @@ def test_view_main(tmp_path: Path, planar_run: js.Trajectory, capsys) -> None:
     assert "no_such_robot" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         viz.view_main([str(run)])
+
+
+def test_python_m_jointshield_viz(tmp_path: Path, planar_run: js.Trajectory) -> None:
+    run = planar_run.save(tmp_path / "run.npz")
+    root = Path(js.__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-m", "jointshield.viz", str(run), "--robot", "planar3", "--plot", str(tmp_path / "f.png")]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, check=False)
+    assert out.returncode == 0, out.stderr
+    assert f"wrote {tmp_path / 'f.png'}" in out.stdout and (tmp_path / "f.png").stat().st_size > 1000
+    out = subprocess.run([sys.executable, "-m", "jointshield.viz", "--help"], capture_output=True, text=True, env=env)
+    assert out.returncode == 0 and out.stdout.startswith("usage: jointshield view") and "--html" in out.stdout
 
 
 def test_view_main_panda_by_meta_name(tmp_path: Path, panda_runs) -> None:

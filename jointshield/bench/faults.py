@@ -16,7 +16,6 @@ Run ``python -m jointshield.bench.faults velocity|faults|chatter [--robots panda
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -167,14 +166,9 @@ def chatter(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one of the measurements and print a Markdown table; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.faults", description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=["velocity", "faults", "chatter"])
-    parser.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), help="example robot names")
-    parser.add_argument("--settle", type=float, default=1.0, help="chatter: approach transient to skip [s]")
-    parser.add_argument("--duration", type=float, default=2.0, help="chatter: length of each run [s]")
-    parser.add_argument("--wide", action="store_true", help="faults: larger noise and finer inertia levels")
-    parser.add_argument("--figure", default=None, help="chatter: write a figure of Δτ/effort over time here")
-    args = parser.parse_args(None if argv is None else list(argv))
+    from ..cli import faults_parser
+
+    args = faults_parser().parse_args(None if argv is None else list(argv))
     robots = [Robot.load(n) for n in args.robots]
     if args.what == "velocity":
         print("| robot | PD peak abs(v)/vmax | PD min margin [rad] | bang-bang + | margin | bang-bang − | margin |")

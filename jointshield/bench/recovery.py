@@ -12,7 +12,6 @@ control period with the joint inside), whether it stayed inside afterwards, the 
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -153,15 +152,9 @@ def table(results: Sequence[RecoveryResult]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the recovery benchmark and print the table; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.recovery", description=__doc__.splitlines()[0])
-    parser.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), help="example robot names")
-    parser.add_argument("--past", type=float, default=0.05, help="distance beyond the limit [rad]")
-    parser.add_argument("--share", type=float, default=0.0, help="share of the range added to --past")
-    parser.add_argument("--sides", nargs="+", default=["upper", "lower"], choices=["upper", "lower"])
-    parser.add_argument("--duration", type=float, default=1.5, help="length of each run [s]")
-    parser.add_argument("--control-dt", type=float, default=1e-3, help="control period [s]")
-    parser.add_argument("--json", action="store_true", help="print one JSON object per run instead of the table")
-    args = parser.parse_args(None if argv is None else list(argv))
+    from ..cli import recovery_parser
+
+    args = recovery_parser().parse_args(None if argv is None else list(argv))
     results = []
     for name in args.robots:
         robot = Robot.load(name)

@@ -17,7 +17,6 @@ Rows already in ``results.csv`` are not run again, whatever their status; delete
 
 from __future__ import annotations
 
-import argparse
 import copy
 import csv
 import json
@@ -645,27 +644,14 @@ def _progress(i: int, n: int, task: Task, elapsed: float) -> None:
     print(f"{msg:<110}", end="\n" if i == n else "", file=sys.stderr, flush=True)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line of the benchmark; returns the exit status."""
-    parser = argparse.ArgumentParser(
-        prog="python -m jointshield.bench", description="Joint-limit benchmark of jointshield against baselines."
-    )
-    parser.add_argument("--quick", action="store_true", help="three robots, 1 kHz, short rollouts (under a minute)")
-    parser.add_argument("--robots", nargs="+", help="example names, profiles or URDF paths (default: all)")
-    parser.add_argument("--scenarios", nargs="+", help=f"scenarios (default all): {', '.join([*SCENARIOS, VIABILITY])}")
-    parser.add_argument("--rates", nargs="+", type=float, help="control rates [Hz] (default 1000 250; quick 1000)")
-    parser.add_argument("--out", type=Path, default=Path("bench-results"), help="output directory")
-    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
-    parser.add_argument(
-        "--task-timeout",
-        type=float,
-        default=TASK_TIMEOUT,
-        metavar="SECONDS",
-        help=f"wall-clock budget of one robot × scenario × rate task [s] (default {TASK_TIMEOUT:g}; inf: none); "
-        "methods still running past it are recorded with status 'timeout'",
-    )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = parser.parse_args(None if argv is None else list(argv))
+def main(argv: Sequence[str] | None = None, *, prog: str | None = None) -> int:
+    """Command line of the benchmark; returns the exit status.
+
+    ``prog`` names the command in its usage and help (default ``python -m jointshield.bench``).
+    """
+    from ..cli import bench_parser
+
+    args = bench_parser(prog).parse_args(None if argv is None else list(argv))
     suite = Suite.default(quick=args.quick)
     if args.robots:
         suite.robots = list(args.robots)

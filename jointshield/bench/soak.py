@@ -43,10 +43,8 @@ It is *non-finite* when the shield returns a NaN/inf torque or raises.
 
 from __future__ import annotations
 
-import argparse
 import math
 import multiprocessing
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from functools import cache
@@ -396,23 +394,9 @@ def summarise(results: Sequence[RolloutResult]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the soak and print the summary; returns 1 when a violation or a NaN was found."""
-    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.soak", description=__doc__.splitlines()[0])
-    parser.add_argument("--robots", nargs="+", default=["panda", "ur5", "ur10", "xarm7"], help="example robot names")
-    parser.add_argument("--rollouts", type=int, default=1000, help="rollouts per robot")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
-    parser.add_argument("--seed", type=int, default=0, help="rollout i of a robot uses seed SEED + i")
-    parser.add_argument("--faults", choices=FAULT_PROFILES, default="envelope", help="fault profile (see above)")
-    parser.add_argument(
-        "--shield",
-        choices=SHIELD_KINDS,
-        default="told",
-        help="told: latency, inertia_error and margin; default: Shield(robot)",
-    )
-    parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
-    parser.add_argument(
-        "--list", action="store_true", help="print every violating or non-finite rollout, and every start excursion"
-    )
-    args = parser.parse_args(None if argv is None else list(argv))
+    from ..cli import soak_parser
+
+    args = soak_parser().parse_args(None if argv is None else list(argv))
     if args.rollouts < 1 or args.jobs < 1:
         raise ConfigurationError(f"--rollouts and --jobs must be >= 1; got {args.rollouts}, {args.jobs}")
     if args.replay is not None:

@@ -8,7 +8,6 @@ band (the barrier's one-ABA fast path).
 
 from __future__ import annotations
 
-import argparse
 import timeit
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -142,12 +141,9 @@ def format_table(results: Sequence[StepCost]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print the table; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.step_cost", description=__doc__.splitlines()[0])
-    parser.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), help="robot names")
-    parser.add_argument("--repeat", type=int, default=7, help="timeit rounds (best kept)")
-    parser.add_argument("--number", type=int, default=None, help="calls per round (default automatic)")
-    parser.add_argument("--json", action="store_true", help="print JSON records instead of a table")
-    args = parser.parse_args(None if argv is None else list(argv))
+    from ..cli import step_cost_parser
+
+    args = step_cost_parser().parse_args(None if argv is None else list(argv))
     results: list[StepCost] = []
     for name in args.robots:
         results += measure(load_bench_robot(name), repeat=args.repeat, number=args.number)
