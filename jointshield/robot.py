@@ -119,12 +119,19 @@ def example_robot_data_dir() -> Path:
 
 
 def profiles_dir() -> Path:
-    """Return the directory of the profiles and URDFs shipped in ``robots/``."""
-    here = Path(__file__).resolve().parent
-    for cand in (here / "robots", here.parent / "robots"):
-        if cand.is_dir():
-            return cand
-    raise RobotLoadError("the robots/ directory of jointshield is missing")
+    """Return the directory of the profiles and URDFs shipped in ``robots/``.
+
+    It is the package data ``jointshield.robots``: ``jointshield/robots`` of an installed
+    wheel, and in a source checkout (editable install) the link ``jointshield/robots`` to the
+    top-level ``robots/``.
+    """
+    import importlib
+
+    try:
+        package = importlib.import_module(f"{__package__}.robots")
+    except ImportError as exc:
+        raise RobotLoadError(f"the robots/ package data of jointshield is missing: {exc}") from exc
+    return Path(next(iter(package.__path__))).resolve()
 
 
 def _check_urdf(path: Path) -> None:

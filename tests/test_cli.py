@@ -6,6 +6,7 @@ import importlib
 import os
 import subprocess
 import sys
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 import jointshield as js
 from jointshield import cli
 from jointshield.cli import main
+from jointshield.robot import profiles_dir
 
 
 def test_info_prints_limits_and_bands(capsys: pytest.CaptureFixture[str]) -> None:
@@ -207,3 +209,21 @@ def test_importing_the_cli_imports_no_tool() -> None:
     env = {**os.environ, "PYTHONPATH": str(root)}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, check=True)
     assert out.stdout.strip() == "[]"
+
+
+# ---------------------------------------------------------------------------------------------- profiles
+def test_profiles_dir_is_the_package_data() -> None:
+    import jointshield.robots
+
+    found = profiles_dir()
+    assert found.is_dir()
+    assert {"panda.toml", "planar3.toml", "planar3.urdf", "cartpole.urdf"} <= {p.name for p in found.iterdir()}
+    assert [Path(p).resolve() for p in jointshield.robots.__path__] == [found]
+    shipped = resources.files("jointshield.robots").joinpath("planar3.toml")
+    assert shipped.is_file() and shipped.read_text(encoding="utf-8") == (found / "planar3.toml").read_text()
+
+
+def test_profiles_load_from_the_package_data(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", "planar3"]) == 0
+    assert f"URDF: {profiles_dir() / 'planar3.urdf'}" in capsys.readouterr().out
+    assert js.Robot.load("planar3").urdf_path == profiles_dir() / "planar3.urdf"
