@@ -52,16 +52,11 @@ def _target(robot: Robot, where: str, overshoot: float = DEMO_OVERSHOOT) -> np.n
     Every limited DoF is ``overshoot`` [rad] past its upper or lower limit, or at the middle of
     its range.
     """
-    q = robot.neutral()
-    lim = robot.limited
-    idx = robot.q_index[lim]
-    if where == "upper":
-        q[idx] = robot.upper[lim] + overshoot
-    elif where == "lower":
-        q[idx] = robot.lower[lim] - overshoot
-    elif where != "mid":
+    if where in ("upper", "lower"):
+        return robot.past_limit_target(overshoot, where)
+    if where != "mid":
         raise ConfigurationError(f"target must be one of {', '.join(TARGETS)}; got {where!r}")
-    return q
+    return robot.neutral()
 
 
 def _controller(robot: Robot, kind: str, target: str, kp: float, kd: float) -> Controller:

@@ -23,8 +23,8 @@ from ..errors import ConfigurationError, JointShieldError
 from ..robot import Robot
 from ..trajectory import Trajectory
 from .colors import BAND_COLOR, LIMIT_COLOR
-from .inputs import Array, _check_trajectory, _margins, _trajectories
-from .recorder import _has_object, _SceneRecorder
+from .inputs import Array, check_trajectory, margins, trajectories
+from .recorder import SceneRecorder, has_object
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..shield import Shield
@@ -138,7 +138,7 @@ def _frames(robot: Robot, traj: Trajectory, times: Array) -> tuple[Array, Array]
     """
     t = np.asarray(traj.t, dtype=float) - float(traj.t[0])
     q = np.asarray(traj.q, dtype=float)
-    marg = _margins(robot, traj)
+    marg = margins(robot, traj)
     qs = np.empty((times.size, robot.nq))
     ms = np.empty((times.size, robot.nv))
     ends = np.searchsorted(t, times + 1e-12, side="right")  # samples with t <= times[k]
@@ -228,9 +228,9 @@ def export_html(
         raise ConfigurationError(f"fps must be a positive number of frames per second; got {fps!r}")
     if spacing is not None and not (math.isfinite(spacing) and spacing > 0):
         raise ConfigurationError(f"spacing must be a positive distance [m]; got {spacing!r}")
-    trajs = _trajectories(trajectory_or_dict)
+    trajs = trajectories(trajectory_or_dict)
     for label, tr in trajs.items():
-        _check_trajectory(robot, label, tr)
+        check_trajectory(robot, label, tr)
     visual = _visual_model(robot)
     times = _resample_times(trajs, float(fps))
     bands = _bands(robot, shield)
@@ -244,7 +244,7 @@ def export_html(
     all_pts = np.concatenate([pts + off for off in offsets.values()])
     target, cam = _camera(all_pts, direction, pad)
 
-    window = _SceneRecorder(_page)
+    window = SceneRecorder(_page)
     window.compress = bool(compress)
     vis = meshcat.Visualizer(window=window)
     top = float(pts[:, 2].max()) + pad if pts.size else 0.5
@@ -322,14 +322,14 @@ def _poses_and_states(
             c = code[:, jm.idx_v : jm.idx_v + jm.nv].max(axis=1)
             per_geom.append("".join("012"[int(x)] for x in c) if c.any() else "")
         states[label] = per_geom
-        finite = _margins(robot, tr)[:, robot.limited]
+        finite = margins(robot, tr)[:, robot.limited]
         summaries[label] = float(finite.min()) if finite.size else math.inf
     return poses, states, summaries
 
 
 def _record(
     vis: Any,
-    window: _SceneRecorder,
+    window: SceneRecorder,
     robot: Robot,
     visual: Any,
     poses: dict[str, list[list[Array]]],
@@ -389,7 +389,7 @@ def _record(
                 }
             )
     first_paths = [_split(vis[n].path.lower()) for n in names[first or ""]]
-    loaded = [g.name for g, fp in zip(geoms, first_paths, strict=True) if _has_object(window, fp)]
+    loaded = [g.name for g, fp in zip(geoms, first_paths, strict=True) if has_object(window, fp)]
     if not loaded:
         raise ConfigurationError(
             f"none of the {len(geoms)} visuals of {robot.name!r} could be loaded by meshcat "

@@ -13,8 +13,11 @@ from ..trajectory import Trajectory
 
 Array = NDArray[np.float64]
 
+__all__ = ["check_trajectory", "margins", "trajectories"]
 
-def _trajectories(trajectory_or_dict: Trajectory | Mapping[str, Trajectory]) -> dict[str, Trajectory]:
+
+def trajectories(trajectory_or_dict: Trajectory | Mapping[str, Trajectory]) -> dict[str, Trajectory]:
+    """The runs by label: a mapping as given, or one trajectory under its own label."""
     if isinstance(trajectory_or_dict, Trajectory):
         label = str(trajectory_or_dict.meta.get("label") or "trajectory")
         items: dict[str, Trajectory] = {label: trajectory_or_dict}
@@ -34,7 +37,8 @@ def _trajectories(trajectory_or_dict: Trajectory | Mapping[str, Trajectory]) -> 
     return items
 
 
-def _check_trajectory(robot: Robot, label: str, traj: Trajectory) -> None:
+def check_trajectory(robot: Robot, label: str, traj: Trajectory) -> None:
+    """Raise :class:`~jointshield.errors.InvalidInputError` when ``traj`` does not fit ``robot``."""
     q = np.asarray(traj.q)
     t = np.asarray(traj.t)
     if q.ndim != 2 or q.shape[1] != robot.nq:
@@ -49,13 +53,9 @@ def _check_trajectory(robot: Robot, label: str, traj: Trajectory) -> None:
         raise InvalidInputError(f"trajectory {label!r}: times t must be strictly increasing")
 
 
-def _margins(robot: Robot, traj: Trajectory) -> Array:
+def margins(robot: Robot, traj: Trajectory) -> Array:
     """Distance to the nearest limit ``(N, nv)`` [rad]: the recorded one, else from q."""
     m = np.asarray(traj.margin, dtype=float)
     if m.shape == (len(traj.t), robot.nv):
         return m
-    out = np.full((len(traj.t), robot.nv), np.inf)
-    lim = robot.limited
-    qd = np.asarray(traj.q)[:, robot.q_index[lim]]
-    out[:, lim] = np.minimum(qd - robot.lower[lim], robot.upper[lim] - qd)
-    return out
+    return robot.limit_distance(np.asarray(traj.q, dtype=float))

@@ -15,7 +15,7 @@ from ..errors import ConfigurationError, InvalidInputError
 from ..robot import Robot
 from ..trajectory import Trajectory
 from .colors import BAND_COLOR
-from .inputs import Array, _check_trajectory, _trajectories
+from .inputs import Array, check_trajectory, trajectories
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -82,9 +82,9 @@ def plot(
                 f"cannot save a figure as {Path(path).name!r}: the extension must be one of "
                 + ", ".join("." + f for f in _FIGURE_FORMATS)
             )
-    trajs = _trajectories(trajectory)
+    trajs = trajectories(trajectory)
     for label, tr in trajs.items():
-        _check_trajectory(robot, label, tr)
+        check_trajectory(robot, label, tr)
         if np.asarray(tr.v).shape != (len(tr.t), robot.nv):
             raise InvalidInputError(f"trajectory {label!r}: v has shape {np.shape(tr.v)}, expected (N, {robot.nv})")
     nv = robot.nv

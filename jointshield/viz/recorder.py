@@ -12,8 +12,10 @@ from typing import Any
 
 from ..errors import ConfigurationError
 
+__all__ = ["SceneRecorder", "has_object"]
 
-class _SceneRecorder:
+
+class SceneRecorder:
     """A meshcat window that keeps the scene in memory instead of sending it to a server.
 
     It holds the scene like meshcat's server does (one object, transform and property list per
@@ -108,7 +110,8 @@ class _SceneRecorder:
         )
 
 
-def _has_object(window: _SceneRecorder, path: list[str]) -> bool:
+def has_object(window: SceneRecorder, path: list[str]) -> bool:
+    """Whether the recorded scene has an object at ``path``."""
     from meshcat.servers.tree import find_node
 
     return find_node(window.tree, path).object is not None
