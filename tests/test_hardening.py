@@ -394,11 +394,11 @@ def test_z1_bang_bang_holds_the_limits() -> None:
     assert not traj.violated
 
 
-def test_plant_inertias_off_by_20_percent_cross_by_less_than_1e_4_rad() -> None:
+def test_plant_inertias_off_by_20_percent_cross_by_less_than_1e_4_rad(push_past_limits, scaled_plant) -> None:
     # Measured on panda: the limits are crossed by 1.6e-5 (×0.8) and 2.9e-5 rad (×1.2); what holds is 1e-4 rad.
     robot = js.Robot.load("panda")
     for scale in (0.8, 1.2):
-        run = faults.fault_run(robot, "mass", scale, duration=2.0)
+        run = push_past_limits(robot, plant=scaled_plant(robot, scale), duration=2.0)
         assert run.min_margin > -1e-4, run
 
 
@@ -426,10 +426,10 @@ def test_inertia_error_sizes_the_braking_for_the_heaviest_plant() -> None:
             js.Shield(robot, inertia_error=bad)
 
 
-def test_limits_hold_with_sensor_noise_and_250_hz() -> None:
+def test_limits_hold_with_sensor_noise_and_250_hz(push_past_limits) -> None:
     robot = js.Robot.load("ur5")
-    for fault, level in (("q_noise", 1e-3), ("v_noise", 1e-2), ("dt", 4e-3), ("delay", 1)):
-        run = faults.fault_run(robot, fault, level, duration=1.0)
+    for fault, level in (("q_noise", 1e-3), ("v_noise", 1e-2), ("control_dt", 4e-3), ("delay", 1)):
+        run = push_past_limits(robot, duration=1.0, **{fault: level})
         assert run.min_margin > 0.0, run
 
 
@@ -462,7 +462,7 @@ def test_return_time_covers_a_return_from_beyond_a_limit() -> None:
     assert soak.return_time(shield, 0.5 * (robot.lower + robot.upper), v) == 0.0
 
 
-def test_a_told_shield_gathers_its_recovery_speed_at_the_braking_deceleration_on_every_plant() -> None:
+def test_a_told_shield_gathers_its_recovery_speed_at_the_braking_deceleration_on_every_plant(scaled_plant) -> None:
     # panda_joint2 at rest 3 cm past its lower limit with the arm stretched, gravity pulling it
     # further out: on plants 0.8, 1 and 1.2 times the model, the shield's first torque brings it
     # back at no less than its braking deceleration (the plant's acceleration by Pinocchio's ABA;
@@ -476,7 +476,7 @@ def test_a_told_shield_gathers_its_recovery_speed_at_the_braking_deceleration_on
     tau = shield.torque(q, v, np.zeros(robot.nv))
     a_brake = shield.parameters.brake_acceleration[1]
     for scale in (0.8, 1.0, 1.2):
-        plant = soak.scaled_plant(robot, scale)
+        plant = scaled_plant(robot, scale)
         back = pin.aba(plant.model, plant.model.createData(), q, v, tau)[1]
         assert back >= a_brake * (1.0 - 1e-3), (scale, back, a_brake)
     assert np.all(np.abs(tau) <= robot.effort_limit)

@@ -9,7 +9,6 @@ import pinocchio as pin
 import pytest
 
 import jointshield as js
-from jointshield.bench import faults
 
 ROBOTS = ["panda", "ur5", "planar3"]
 
@@ -465,11 +464,11 @@ def test_latency_stays_transparent_away_from_the_limits() -> None:
     np.testing.assert_array_equal(traj.tau, traj.tau_nominal)
 
 
-def test_telling_the_shield_its_latency_holds_where_a_late_torque_crosses() -> None:
+def test_telling_the_shield_its_latency_holds_where_a_late_torque_crosses(push_past_limits) -> None:
     # A PD pushing past every limit with two periods of delay: xarm7 crosses by 0.15 rad untold.
     r = robot("xarm7")
-    untold = faults.fault_run(r, "delay", 2, duration=1.0)
-    told = faults.fault_run(r, "delay", 2, duration=1.0, latency=2)
+    untold = push_past_limits(r, delay=2, duration=1.0)
+    told = push_past_limits(r, delay=2, duration=1.0, latency=2)
     assert untold.min_margin < 0.0, untold
     assert told.min_margin > 0.0, told
 
