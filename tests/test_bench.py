@@ -1,6 +1,7 @@
 """The benchmark: the shield holds the limits on the quick suite where the unshielded arm
 crosses them, the metrics agree with hand computation, reruns resume, the CBF-QP respects effort,
-tasks past their time budget are recorded as timed out."""
+tasks past their time budget are recorded as timed out. No test asserts how long anything took:
+the sharing of a budget is checked on a clock the test controls."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 import jointshield as js
-from jointshield.bench import metrics, report, runner
+from jointshield.bench import baselines, metrics, report, runner
 from jointshield.bench.baselines import (
     METHODS,
     CBFQPFilter,
@@ -27,6 +28,26 @@ from jointshield.bench.scenarios import SCENARIOS, Scenario, perturbed_plant
 #: Empty: none found. A pair listed here is reported by the benchmark and excluded below.
 KNOWN_SHIELD_FAILURES: set[tuple[str, str]] = set()
 DURATION = 0.4
+
+
+class _Clock:
+    """A stand-in for :func:`time.perf_counter` that advances by ``tick`` [s] at every reading."""
+
+    def __init__(self, tick: float) -> None:
+        self.now, self.tick = 0.0, tick
+
+    def __call__(self) -> float:
+        self.now += self.tick
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch: pytest.MonkeyPatch) -> _Clock:
+    """The clock of the runner and of :class:`TimedController` in this process: 1 ms per reading."""
+    fake = _Clock(1e-3)
+    monkeypatch.setattr(runner, "perf_counter", fake)
+    monkeypatch.setattr(baselines, "perf_counter", fake)
+    return fake
 
 
 @pytest.fixture(scope="module")
@@ -186,7 +207,7 @@ def test_perturbed_plant_leaves_the_model_alone(robots) -> None:
 
 
 @pytest.mark.parametrize("method", [m for m in METHODS if m != "cbf_qp" or has_qpsolvers()])
-def test_method_contract(robots, method: str) -> None:
+def test_method_contract(robots, clock, method: str) -> None:
     robot = robots["planar3"]
     ctrl = TimedController(js.GravityCompensation(robot), METHODS[method].make_filter(robot, 1e-3))
     rng = np.random.default_rng(0)
@@ -195,7 +216,8 @@ def test_method_contract(robots, method: str) -> None:
         tau = ctrl(0.0, q, rng.uniform(-0.5, 0.5, robot.nv))
         assert tau.shape == (robot.nv,) and np.all(np.isfinite(tau))
         assert ctrl.last_nominal is not None and ctrl.last_nominal.shape == (robot.nv,)
-    assert ctrl.calls == 5 and ctrl.seconds > 0.0
+    # the time spent in the filter: one tick of the test's clock per call
+    assert ctrl.calls == 5 and ctrl.seconds == pytest.approx(5 * clock.tick)
 
 
 def test_task_past_its_budget_is_recorded_as_timed_out(tmp_path) -> None:
@@ -212,12 +234,14 @@ def test_task_past_its_budget_is_recorded_as_timed_out(tmp_path) -> None:
     assert meta["tasks_run"] == 0 and again == rows
 
 
-def test_task_budget_is_shared_by_the_methods_in_turn(robots) -> None:
+def test_task_budget_is_shared_by_the_methods_in_turn(robots, clock) -> None:
     task = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, tuple(METHODS), timeout=0.5)
     rows = runner.run_task(task)
-    # each method gets its share, so no row is far past the budget and the rows are all there
+    # each method gets its share, so no row is far past the budget and the rows are all there; on the
+    # test's clock (three readings per control period) every method needs more than its share
     assert [r["method"] for r in rows] == list(METHODS)
-    assert sum(float(r["seconds"]) for r in rows) < 0.5 + 0.2
+    share = task.timeout / len(METHODS)
+    assert [float(r["seconds"]) for r in rows] == pytest.approx([share] * len(rows), abs=5 * clock.tick)
     assert all(r["status"] in ("ok", "timeout") for r in rows)
 
 

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import base64
+import fcntl
 import json
+import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import pytest
@@ -27,39 +32,138 @@ def _browser() -> str | None:
     return None
 
 
+#: Resolves once the player has set ``document.body.dataset.ready`` ("1", or "error"), two
+#: animation frames later, so that the scene it loaded has been drawn.
+_READY = """new Promise((resolve) => {
+  const ready = () => document.body && document.body.dataset.ready;
+  const done = () => {
+    if (!ready()) return false;
+    requestAnimationFrame(() => requestAnimationFrame(() => resolve(ready())));
+    return true;
+  };
+  if (!done()) {
+    new MutationObserver((_, observer) => done() && observer.disconnect())
+      .observe(document.documentElement, { attributes: true, childList: true, subtree: true });
+  }
+})"""
+
+
+class _DevTools:
+    """Chromium's DevTools protocol over ``--remote-debugging-pipe`` (NUL-terminated JSON on fds 3, 4)."""
+
+    def __init__(self, log: IO[bytes], send: int, receive: int) -> None:
+        self.log, self.ids, self.buffer, self.events = log, 0, b"", []
+        self.out, self.inp = os.fdopen(send, "wb", buffering=0), os.fdopen(receive, "rb")
+
+    def close(self) -> None:
+        self.out.close()
+        self.inp.close()
+
+    def _message(self) -> dict:
+        while b"\0" not in self.buffer:
+            chunk = self.inp.read1(1 << 16)
+            if not chunk:
+                self.log.seek(0)
+                err = self.log.read().decode(errors="replace")
+                raise AssertionError(f"Chromium closed its DevTools pipe: {err[-2000:]}")
+            self.buffer += chunk
+        raw, self.buffer = self.buffer.split(b"\0", 1)
+        msg = json.loads(raw)
+        if msg.get("method") == "Runtime.exceptionThrown":  # the page cannot be trusted to get ready
+            raise AssertionError(f"the page threw: {msg['params']['exceptionDetails']}")
+        return msg
+
+    def event(self, method: str) -> dict:
+        """The parameters of the next event ``method``, including those that arrived during a call."""
+        while True:
+            msg = self.events.pop(0) if self.events else self._message()
+            if msg.get("method") == method:
+                return msg["params"]
+
+    def call(self, method: str, session: str | None = None, **params: object) -> dict:
+        self.ids += 1
+        cmd: dict[str, object] = {"id": self.ids, "method": method, "params": params}
+        if session is not None:
+            cmd["sessionId"] = session
+        self.out.write(json.dumps(cmd).encode() + b"\0")
+        while True:
+            msg = self._message()
+            if msg.get("id") == self.ids:
+                assert "error" not in msg, f"{method}: {msg['error']}"
+                return msg["result"]
+            if "method" in msg:
+                self.events.append(msg)
+
+
+def _high_fd(fd: int) -> int:
+    """``fd`` moved to a number >= 10, so that the shell's ``3<&…`` and ``4>&…`` cannot clobber it."""
+    out = fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10)
+    os.close(fd)
+    return out
+
+
 def _screenshot(html: Path, fragment: str, out: Path) -> np.ndarray:
-    """Render ``html#fragment`` in headless Chromium with the network disabled; return RGB pixels."""
+    """Render ``html#fragment`` in headless Chromium with the network disabled; return RGB pixels.
+
+    The screenshot is taken once the page reports its scene loaded (``document.body.dataset.ready``)
+    and drawn, not after a time budget."""
     exe = _browser()
     if exe is None:
         pytest.skip(f"no Chromium executable found (looked for {', '.join(BROWSERS)}); install chromium")
-    # headless Chromium with swiftshader occasionally stalls on a loaded machine: one retry, fresh profile
-    for attempt in range(2):
-        with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:  # a killed Chromium leaves files
-            cmd = [
-                exe,
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--use-gl=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-                "--no-first-run",
-                "--proxy-server=127.0.0.1:9",
-                "--proxy-bypass-list=<-loopback>",
-                f"--user-data-dir={profile}",
-                "--window-size=800,600",
-                f"--screenshot={out}",
-                "--virtual-time-budget=6000",
-                html.resolve().as_uri() + "#" + fragment,
-            ]
-            try:
-                subprocess.run(cmd, capture_output=True, timeout=180, check=False)
-                break
-            except subprocess.TimeoutExpired:
-                if attempt == 1:
-                    raise
+    assert 'dataset.ready = "1"' in html.read_text(), f"{html.name} sets no ready marker to wait for"
+    with (
+        tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile,  # a killed Chromium leaves files
+        tempfile.TemporaryFile() as log,
+    ):
+        cmd = [
+            exe,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--use-gl=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--proxy-server=127.0.0.1:9",
+            "--proxy-bypass-list=<-loopback>",
+            f"--user-data-dir={profile}",
+            "--window-size=800,600",
+            "--remote-debugging-pipe",
+            "about:blank",
+        ]
+        to_r, to_w = map(_high_fd, os.pipe())
+        from_r, from_w = map(_high_fd, os.pipe())
+        shell = ["bash", "-c", f'exec "$@" 3<&{to_r} 4>&{from_w} {to_r}<&- {from_w}>&-', "bash", *cmd]
+        proc = subprocess.Popen(
+            shell, stdout=subprocess.DEVNULL, stderr=log, pass_fds=(to_r, from_w), start_new_session=True
+        )
+        os.close(to_r)
+        os.close(from_w)
+        devtools = _DevTools(log, to_w, from_r)
+        try:
+            target = devtools.call("Target.createTarget", url="about:blank")["targetId"]
+            session = devtools.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+            devtools.call("Page.enable", session)
+            devtools.call("Runtime.enable", session)
+            devtools.call(
+                "Emulation.setDeviceMetricsOverride", session, width=800, height=600, deviceScaleFactor=1, mobile=False
+            )
+            url = html.resolve().as_uri()
+            devtools.call("Page.navigate", session, url=url + "#" + fragment)
+            while not devtools.event("Page.frameNavigated")["frame"]["url"].startswith(url):
+                pass  # the blank page the target opened with
+            devtools.event("Page.loadEventFired")
+            ready = devtools.call("Runtime.evaluate", session, expression=_READY, awaitPromise=True, returnByValue=True)
+            state = ready["result"].get("value")
+            assert state == "1", f"{html.name}#{fragment}: the page reports ready={state!r}"
+            png = devtools.call("Page.captureScreenshot", session, format="png")["data"]
+            out.write_bytes(base64.b64decode(png))
+        finally:
+            devtools.close()
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert out.is_file(), f"Chromium wrote no screenshot for {html.name}#{fragment}"
     return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
 
