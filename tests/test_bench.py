@@ -29,6 +29,8 @@ from jointshield.bench.scenarios import SCENARIOS, Scenario, perturbed_plant
 KNOWN_SHIELD_FAILURES: set[tuple[str, str]] = set()
 DURATION = 0.4
 
+pytestmark = pytest.mark.bench
+
 
 class _Clock:
     """A stand-in for :func:`time.perf_counter` that advances by ``tick`` [s] at every reading."""
@@ -66,6 +68,7 @@ def _simulate(robot: js.Robot, method: str, rollout) -> js.Trajectory:
     return traj
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", runner.QUICK_ROBOTS)
 def test_shield_holds_where_unshielded_violates(robots, name: str) -> None:
     robot = robots[name]
@@ -147,6 +150,7 @@ def test_viability_grid_and_brake(robots) -> None:
     assert not metrics.viable_by_braking(robot, hard, 0.2, 1e-3)
 
 
+@pytest.mark.slow
 def test_resume_writes_no_duplicate_rows(tmp_path) -> None:
     suite = runner.Suite(["planar3"], ["free_fall"], [1000.0], quick=True)
     rows, _ = runner.run_suite(suite, tmp_path, jobs=1, progress=False)
@@ -252,6 +256,7 @@ def test_timed_controller_deadline(robots) -> None:
         ctrl(0.0, robot.neutral(), np.zeros(robot.nv))
 
 
+@pytest.mark.slow
 def test_stuck_worker_is_killed_and_the_others_still_run() -> None:
     # no cooperative budget (inf): only the runner's watchdog can end the first task, by killing
     # its worker; the second task runs in a new pool

@@ -306,6 +306,7 @@ def test_torque_finite_and_within_effort(
 
 
 # ---------------------------------------------------------------------- 3. recovery
+@pytest.mark.bench
 @pytest.mark.parametrize(
     ("name", "joint", "side"),
     [
@@ -324,6 +325,7 @@ def test_recovery_from_beyond_a_limit(name: str, joint: str, side: str) -> None:
     assert r.peak_effort_ratio <= 1.0 + 1e-12
 
 
+@pytest.mark.bench
 def test_recovery_from_five_percent_of_the_range() -> None:
     robot = js.Robot.load("panda")
     r = recovery.measure_recovery(robot, "panda_joint4", past=0.0, share=0.05, duration=0.4)
@@ -345,6 +347,7 @@ def test_a_joint_past_its_urdf_limit_returns_at_the_full_recovery_speed() -> Non
     assert traj.margin[-1, i] > 0.0
 
 
+@pytest.mark.bench
 def test_recovery_rejects_an_unlimited_joint() -> None:
     robot = js.Robot.load("kinova")
     free = [n for n, lim in zip(robot.dof_names, robot.limited, strict=True) if not lim][0]
@@ -402,6 +405,8 @@ def test_plant_inertias_off_by_20_percent_cross_by_less_than_1e_4_rad(push_past_
         assert run.min_margin > -1e-4, run
 
 
+@pytest.mark.bench
+@pytest.mark.slow
 def test_a_shield_told_the_inertia_error_holds_a_heavier_plant() -> None:
     # Soak rollout panda 686: random torques up to 3 × effort on a plant 20 % heavier than the
     # model; panda_joint2 carries a gravity load of 64 % of its effort, and the default band's
@@ -433,6 +438,7 @@ def test_limits_hold_with_sensor_noise_and_250_hz(push_past_limits) -> None:
         assert run.min_margin > 0.0, run
 
 
+@pytest.mark.bench
 def test_scaled_plant_scales_masses_and_leaves_the_robot() -> None:
     robot = js.Robot.load("panda")
     plant = soak.scaled_plant(robot, 1.2)
@@ -441,6 +447,7 @@ def test_scaled_plant_scales_masses_and_leaves_the_robot() -> None:
     assert plant.model is not robot.model
 
 
+@pytest.mark.bench
 def test_return_time_covers_a_return_from_beyond_a_limit() -> None:
     # panda_joint2 4 cm past its lower limit, the arm stretched, moving further out at its
     # velocity limit, on a plant 20 % heavier than the model: the shield told of it has it back in time.
@@ -482,6 +489,8 @@ def test_a_told_shield_gathers_its_recovery_speed_at_the_braking_deceleration_on
     assert np.all(np.abs(tau) <= robot.effort_limit)
 
 
+@pytest.mark.bench
+@pytest.mark.slow
 def test_soak_rollout_892_is_back_inside_before_it_ends() -> None:
     # panda_joint2 starts 3 cm past its lower limit on the plant 20 % heavier. Gathering its
     # recovery speed at the model's a_brake, the model's gravity error ate most of each step and
@@ -491,6 +500,8 @@ def test_soak_rollout_892_is_back_inside_before_it_ends() -> None:
     assert soak.run_rollout("panda", 892).violation_depth == 0.0
 
 
+@pytest.mark.bench
+@pytest.mark.slow
 # ---------------------------------------------------------------------- 7. soak
 def test_a_soak_start_beyond_a_limit_runs_until_the_shield_can_have_brought_it_back(
     monkeypatch: pytest.MonkeyPatch,
@@ -516,6 +527,8 @@ def fresh_shields() -> Iterator[None]:
     soak._shield.cache_clear()
 
 
+@pytest.mark.bench
+@pytest.mark.slow
 def test_the_soak_disturbance_is_an_external_torque(monkeypatch: pytest.MonkeyPatch, fresh_shields: None) -> None:
     # Rollout panda 1237, with the default margin: panda_joint2 is held at full effort on the
     # heavier plant. A disturbance on the command is clipped with the saturated torque, a steady
@@ -525,6 +538,8 @@ def test_the_soak_disturbance_is_an_external_torque(monkeypatch: pytest.MonkeyPa
     assert soak.run_rollout("panda", 1237).violation_depth == 0.0
 
 
+@pytest.mark.bench
+@pytest.mark.slow
 def test_the_told_margin_holds_a_joint_at_full_effort_against_the_others_braking(
     monkeypatch: pytest.MonkeyPatch, fresh_shields: None
 ) -> None:
@@ -540,6 +555,8 @@ def test_the_told_margin_holds_a_joint_at_full_effort_against_the_others_braking
     assert soak.run_rollout("panda", 3429).violation_depth > 3e-3
 
 
+@pytest.mark.bench
+@pytest.mark.slow
 def test_soak_rollout_replays_identically() -> None:
     a = soak.run_rollout("panda", 3)
     b = soak.run_rollout("panda", 3)
@@ -547,6 +564,7 @@ def test_soak_rollout_replays_identically() -> None:
     assert a.finite
 
 
+@pytest.mark.bench
 def test_soak_counts_crossings_after_the_shield_holds_every_joint() -> None:
     held = np.array([0.01, 0.01])
     # joint 0 starts on its limit and is pushed 2 mm out; both are inside by step 3; joint 1 crosses by 3 mm
@@ -557,6 +575,7 @@ def test_soak_counts_crossings_after_the_shield_holds_every_joint() -> None:
     assert soak.crossings(np.array([[-0.05, 0.02], [0.004, 0.02]]), held) == (math.inf, 0.0)
 
 
+@pytest.mark.bench
 def test_soak_fault_profiles() -> None:
     # The envelope profile never draws a delay at 250 Hz; the wide one does; the same seed draws
     # the same controller and start either way.
@@ -599,12 +618,20 @@ def test_the_arm_list_is_what_the_installed_models_give() -> None:
     assert "so100" not in ARMS and "double_pendulum" not in ARMS
 
 
-def _arm_param(name: str):
-    marks = [pytest.mark.xfail(strict=True, reason=UNHOLDABLE[name])] if name in UNHOLDABLE else []
+#: The arm the fast tier runs the every-arm tests on; the others are marked slow.
+FAST_ARM = "panda"
+
+
+def _arm_param(name: str, *, unholdable: bool = False):
+    """``name`` as a parameter, slow unless it is FAST_ARM; with ``unholdable``, UNHOLDABLE arms xfail."""
+    marks = [] if name == FAST_ARM else [pytest.mark.slow]
+    if unholdable and name in UNHOLDABLE:
+        marks.append(pytest.mark.xfail(strict=True, reason=UNHOLDABLE[name]))
     return pytest.param(name, marks=marks, id=name)
 
 
-@pytest.mark.parametrize("name", ARMS)
+@pytest.mark.bench
+@pytest.mark.parametrize("name", [_arm_param(n) for n in ARMS])
 def test_recovery_on_every_arm(name: str) -> None:
     # Every limited joint, 0.05 rad beyond its upper or lower limit (alternating), a PD holding it
     # there: back inside within 0.4 s (baxter, the slowest arm, takes 0.15 s), or at the
@@ -627,7 +654,8 @@ def test_recovery_on_every_arm(name: str) -> None:
         )
 
 
-@pytest.mark.parametrize("name", [_arm_param(n) for n in ARMS])
+@pytest.mark.bench
+@pytest.mark.parametrize("name", [_arm_param(n, unholdable=True) for n in ARMS])
 def test_velocity_limits_on_every_arm(name: str) -> None:
     # A stiff PD from 10 % of each range to past the upper limits, and bang-bang both ways:
     # every speed within VELOCITY_TOLERANCE × v_max and the URDF limits held; unshielded, they are not.

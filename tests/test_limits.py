@@ -60,7 +60,13 @@ def zero_torque(robot: js.Robot):
 ALL = [pd_past_limits, velocity_limit_start, bang_bang, zero_torque]
 CASES = {name: ALL for name in ("planar3", "panda", "ur5", "ur10", "xarm7", "ur3", "so101", "baxter", "z1", "kinova")}
 
-PARAMS = [(robot, scenario) for robot, scenarios in CASES.items() for scenario in scenarios]
+#: The arms the fast tier runs every scenario on; the others are marked slow.
+FAST = ("planar3", "panda")
+PARAMS = [
+    pytest.param(robot, scenario, id=f"{robot}-{scenario.__name__}", marks=() if robot in FAST else pytest.mark.slow)
+    for robot, scenarios in CASES.items()
+    for scenario in scenarios
+]
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +78,7 @@ def robots() -> dict[str, tuple[js.Robot, js.Shield]]:
     return out
 
 
-@pytest.mark.parametrize(("name", "scenario"), PARAMS, ids=[f"{r}-{s.__name__}" for r, s in PARAMS])
+@pytest.mark.parametrize(("name", "scenario"), PARAMS)
 def test_limits_hold_where_unshielded_violates(robots, name: str, scenario: Scenario) -> None:
     robot, shield = robots[name]
     lim = robot.limited

@@ -28,6 +28,7 @@ def test_every_result_has_a_script():
     assert {p.stem for p in SCRIPTS} == EXPECTED
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
 def test_script_runs(script, tmp_path):
     out = tmp_path / f"{script.stem}.png"

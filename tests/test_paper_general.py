@@ -116,6 +116,7 @@ def test_arm_closed_loop_is_what_the_plant_does_and_inputs_are_not_mutated():
         assert np.array_equal(q, q0) and np.array_equal(v, v0) and np.array_equal(u_nom, u0)
 
 
+@pytest.mark.slow
 def test_arm_complete_energy_is_conserved_and_damping_dissipates():
     robot, shield = planar3_shield()
     # near the hanging posture (q1 = pi/2): gravity does not pin a joint against its limit, where a proper
@@ -146,6 +147,7 @@ def test_arm_complete_energy_is_conserved_and_damping_dissipates():
         assert np.all((qs > robot.lower) & (qs < robot.upper))
 
 
+@pytest.mark.slow
 def test_energy_shaping_drives_energy_to_the_target():
     robot, shield = planar3_shield()
     q0, v0 = np.array([1.2, 0.3, -0.3]), np.array([0.5, -0.5, 0.5])

@@ -211,6 +211,7 @@ def planar_run(planar: js.Robot) -> js.Trajectory:
 
 
 # ---------------------------------------------------------------------------------------------- HTML
+@pytest.mark.slow
 def test_panda_html_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> None:
     shield, runs = panda_runs
     html = tmp_path / "panda.html"
@@ -237,6 +238,7 @@ def test_panda_html_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> 
     assert _red(coloured) > 0.003 > _red(late)
 
 
+@pytest.mark.slow
 def test_planar3_html_primitive_geometry(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
     html = tmp_path / "planar3.html"
     res = viz.export_html(planar, planar_run, html, fps=20)
