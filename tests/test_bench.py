@@ -6,13 +6,15 @@ the sharing of a budget is checked on a clock the test controls."""
 from __future__ import annotations
 
 import math
+import runpy
+import sys
 import types
 
 import numpy as np
 import pytest
 
 import jointshield as js
-from jointshield.bench import baselines, metrics, report, runner
+from jointshield.bench import baselines, metrics, report, runner, step_cost
 from jointshield.bench.baselines import (
     METHODS,
     CBFQPFilter,
@@ -304,3 +306,21 @@ def test_copied_filter_is_the_same_filter(robots, method: str) -> None:
         v = rng.uniform(-1.0, 1.0, robot.nv) * robot.velocity_limit
         tau = rng.uniform(-2.0, 2.0, robot.nv) * robot.effort_limit
         assert np.array_equal(copied(q, v, tau), fresh(q, v, tau))  # type: ignore[operator]
+
+
+def test_step_cost_measures_a_free_and_an_in_band_state() -> None:
+    robot = step_cost.load_bench_robot("panda")
+    results = step_cost.measure(robot, repeat=1, number=1)
+    assert [(r.robot, r.nv, r.state) for r in results] == [("panda", 7, "free"), ("panda", 7, "band")]
+    table = step_cost.format_table(results).splitlines()
+    assert len(table) == 2 + len(results) and table[3].startswith("| panda | 7 | band |")
+    with pytest.raises(js.ConfigurationError, match="repeat must be >= 1"):
+        step_cost.measure(robot, repeat=0)
+    with pytest.raises(js.UnknownRobotError, match="talos_reduced"):
+        step_cost.load_bench_robot("no_such_robot")
+
+
+def test_python_m_jointshield_bench_runs_the_runner(monkeypatch) -> None:
+    monkeypatch.setattr(sys, "argv", ["jointshield.bench", "--task-timeout", "0", "--robots", "planar3"])
+    with pytest.raises(js.ConfigurationError, match="--task-timeout must be > 0"):
+        runpy.run_module("jointshield.bench", run_name="__main__")

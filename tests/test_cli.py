@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import runpy
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -99,3 +101,11 @@ def test_view_delegates_to_the_viewer(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["view", str(run), "--robot", "planar3", "--plot", str(figure)]) == 0
     assert figure.is_file() and figure.stat().st_size > 1000
     assert main(["view", str(tmp_path / "missing.npz"), "--robot", "planar3", "--plot", str(figure)]) == 2
+
+
+def test_python_m_jointshield_runs_the_command_line(monkeypatch, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setattr(sys, "argv", ["jointshield", "info", "planar3"])
+    with pytest.raises(SystemExit) as info:
+        runpy.run_module("jointshield", run_name="__main__")
+    assert info.value.code == 0
+    assert "planar3: nq=3, nv=3, limited DoFs=3" in capsys.readouterr().out
