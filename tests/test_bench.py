@@ -1,17 +1,20 @@
 """The benchmark: the shield holds the limits on the quick suite where the unshielded arm
 crosses them, the metrics agree with hand computation, reruns resume, the CBF-QP respects effort,
-tasks past their time budget are recorded as timed out."""
+tasks past their time budget are recorded as timed out. No test asserts how long anything took:
+the sharing of a budget is checked on a clock the test controls."""
 
 from __future__ import annotations
 
 import math
+import runpy
+import sys
 import types
 
 import numpy as np
 import pytest
 
 import jointshield as js
-from jointshield.bench import metrics, report, runner
+from jointshield.bench import baselines, metrics, report, runner, step_cost
 from jointshield.bench.baselines import (
     METHODS,
     CBFQPFilter,
@@ -27,6 +30,28 @@ from jointshield.bench.scenarios import SCENARIOS, Scenario, perturbed_plant
 #: Empty: none found. A pair listed here is reported by the benchmark and excluded below.
 KNOWN_SHIELD_FAILURES: set[tuple[str, str]] = set()
 DURATION = 0.4
+
+pytestmark = pytest.mark.bench
+
+
+class _Clock:
+    """A stand-in for :func:`time.perf_counter` that advances by ``tick`` [s] at every reading."""
+
+    def __init__(self, tick: float) -> None:
+        self.now, self.tick = 0.0, tick
+
+    def __call__(self) -> float:
+        self.now += self.tick
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch: pytest.MonkeyPatch) -> _Clock:
+    """The clock of the runner and of :class:`TimedController` in this process: 1 ms per reading."""
+    fake = _Clock(1e-3)
+    monkeypatch.setattr(runner, "perf_counter", fake)
+    monkeypatch.setattr(baselines, "perf_counter", fake)
+    return fake
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +70,7 @@ def _simulate(robot: js.Robot, method: str, rollout) -> js.Trajectory:
     return traj
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", runner.QUICK_ROBOTS)
 def test_shield_holds_where_unshielded_violates(robots, name: str) -> None:
     robot = robots[name]
@@ -126,6 +152,7 @@ def test_viability_grid_and_brake(robots) -> None:
     assert not metrics.viable_by_braking(robot, hard, 0.2, 1e-3)
 
 
+@pytest.mark.slow
 def test_resume_writes_no_duplicate_rows(tmp_path) -> None:
     suite = runner.Suite(["planar3"], ["free_fall"], [1000.0], quick=True)
     rows, _ = runner.run_suite(suite, tmp_path, jobs=1, progress=False)
@@ -186,7 +213,7 @@ def test_perturbed_plant_leaves_the_model_alone(robots) -> None:
 
 
 @pytest.mark.parametrize("method", [m for m in METHODS if m != "cbf_qp" or has_qpsolvers()])
-def test_method_contract(robots, method: str) -> None:
+def test_method_contract(robots, clock, method: str) -> None:
     robot = robots["planar3"]
     ctrl = TimedController(js.GravityCompensation(robot), METHODS[method].make_filter(robot, 1e-3))
     rng = np.random.default_rng(0)
@@ -195,7 +222,8 @@ def test_method_contract(robots, method: str) -> None:
         tau = ctrl(0.0, q, rng.uniform(-0.5, 0.5, robot.nv))
         assert tau.shape == (robot.nv,) and np.all(np.isfinite(tau))
         assert ctrl.last_nominal is not None and ctrl.last_nominal.shape == (robot.nv,)
-    assert ctrl.calls == 5 and ctrl.seconds > 0.0
+    # the time spent in the filter: one tick of the test's clock per call
+    assert ctrl.calls == 5 and ctrl.seconds == pytest.approx(5 * clock.tick)
 
 
 def test_task_past_its_budget_is_recorded_as_timed_out(tmp_path) -> None:
@@ -212,12 +240,14 @@ def test_task_past_its_budget_is_recorded_as_timed_out(tmp_path) -> None:
     assert meta["tasks_run"] == 0 and again == rows
 
 
-def test_task_budget_is_shared_by_the_methods_in_turn(robots) -> None:
+def test_task_budget_is_shared_by_the_methods_in_turn(robots, clock) -> None:
     task = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, tuple(METHODS), timeout=0.5)
     rows = runner.run_task(task)
-    # each method gets its share, so no row is far past the budget and the rows are all there
+    # each method gets its share, so no row is far past the budget and the rows are all there; on the
+    # test's clock (three readings per control period) every method needs more than its share
     assert [r["method"] for r in rows] == list(METHODS)
-    assert sum(float(r["seconds"]) for r in rows) < 0.5 + 0.2
+    share = task.timeout / len(METHODS)
+    assert [float(r["seconds"]) for r in rows] == pytest.approx([share] * len(rows), abs=5 * clock.tick)
     assert all(r["status"] in ("ok", "timeout") for r in rows)
 
 
@@ -228,6 +258,7 @@ def test_timed_controller_deadline(robots) -> None:
         ctrl(0.0, robot.neutral(), np.zeros(robot.nv))
 
 
+@pytest.mark.slow
 def test_stuck_worker_is_killed_and_the_others_still_run() -> None:
     # no cooperative budget (inf): only the runner's watchdog can end the first task, by killing
     # its worker; the second task runs in a new pool
@@ -275,3 +306,21 @@ def test_copied_filter_is_the_same_filter(robots, method: str) -> None:
         v = rng.uniform(-1.0, 1.0, robot.nv) * robot.velocity_limit
         tau = rng.uniform(-2.0, 2.0, robot.nv) * robot.effort_limit
         assert np.array_equal(copied(q, v, tau), fresh(q, v, tau))  # type: ignore[operator]
+
+
+def test_step_cost_measures_a_free_and_an_in_band_state() -> None:
+    robot = step_cost.load_bench_robot("panda")
+    results = step_cost.measure(robot, repeat=1, number=1)
+    assert [(r.robot, r.nv, r.state) for r in results] == [("panda", 7, "free"), ("panda", 7, "band")]
+    table = step_cost.format_table(results).splitlines()
+    assert len(table) == 2 + len(results) and table[3].startswith("| panda | 7 | band |")
+    with pytest.raises(js.ConfigurationError, match="repeat must be >= 1"):
+        step_cost.measure(robot, repeat=0)
+    with pytest.raises(js.UnknownRobotError, match="talos_reduced"):
+        step_cost.load_bench_robot("no_such_robot")
+
+
+def test_python_m_jointshield_bench_runs_the_runner(monkeypatch) -> None:
+    monkeypatch.setattr(sys, "argv", ["jointshield.bench", "--task-timeout", "0", "--robots", "planar3"])
+    with pytest.raises(js.ConfigurationError, match="--task-timeout must be > 0"):
+        runpy.run_module("jointshield.bench", run_name="__main__")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import runpy
 import subprocess
 import sys
 from importlib import resources
@@ -227,3 +228,11 @@ def test_profiles_load_from_the_package_data(capsys: pytest.CaptureFixture[str])
     assert main(["info", "planar3"]) == 0
     assert f"URDF: {profiles_dir() / 'planar3.urdf'}" in capsys.readouterr().out
     assert js.Robot.load("planar3").urdf_path == profiles_dir() / "planar3.urdf"
+
+
+def test_python_m_jointshield_runs_the_command_line(monkeypatch, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setattr(sys, "argv", ["jointshield", "info", "planar3"])
+    with pytest.raises(SystemExit) as info:
+        runpy.run_module("jointshield", run_name="__main__")
+    assert info.value.code == 0
+    assert "planar3: nq=3, nv=3, limited DoFs=3" in capsys.readouterr().out
