@@ -13,28 +13,33 @@ import it in their ``main``; it imports them only inside the functions that need
 from __future__ import annotations
 
 import argparse
-import importlib
+import math
 import os
 import sys
-from collections.abc import Callable, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from .controllers import BangBang, Controller, GravityCompensation, JointPD, ZeroTorque
 from .errors import ConfigurationError, JointShieldError
-from .robot import Robot
-from .shield import Shield
-from .simulation import simulate
-from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # pragma: no cover
+    import numpy as np
+
+    from .controllers import Controller
+    from .robot import Robot
+    from .trajectory import Trajectory
 
 __all__ = [
     "bench_parser",
+    "comparison_table",
     "faults_parser",
     "main",
     "main_parser",
     "recovery_parser",
+    "run_tool",
     "soak_parser",
     "step_cost_parser",
     "view_parser",
@@ -60,6 +65,8 @@ def _target(robot: Robot, where: str, overshoot: float = DEMO_OVERSHOOT) -> np.n
 
 
 def _controller(robot: Robot, kind: str, target: str, kp: float, kd: float) -> Controller:
+    from .controllers import BangBang, GravityCompensation, JointPD, ZeroTorque
+
     if kind == "pd":
         return JointPD(robot, _target(robot, target), kp=kp, kd=kd)
     if kind == "gravity":
@@ -72,7 +79,7 @@ def _controller(robot: Robot, kind: str, target: str, kp: float, kd: float) -> C
 
 
 def _fmt(x: float, spec: str = ".4f") -> str:
-    return "-" if not np.isfinite(x) else format(x, spec)
+    return "-" if not math.isfinite(float(x)) else format(x, spec)
 
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -105,16 +112,35 @@ def _run_table(robot: Robot, traj: Trajectory) -> str:
 
 
 # ---------------------------------------------------------------------- subcommands
+@contextmanager
+def _step(what: str) -> Iterator[None]:
+    """Say on stderr what the block does before it runs and how long it took after."""
+    print(f"{what} ...", end="", file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    yield
+    print(f" {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from . import viz
+    from .controllers import JointPD
+    from .robot import Robot
+    from .shield import Shield
+    from .simulation import simulate
+
     robot = Robot.load(args.robot)
     out = Path(args.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     nominal = JointPD(robot, _target(robot, "upper"), kp=args.kp, kd=args.kd)
     shield = Shield(robot, control_dt=args.control_dt)
     q0 = robot.neutral()
-    shielded = simulate(robot, shield.wrap(nominal), q0, duration=args.duration, control_dt=args.control_dt,
-                        label="shielded")  # fmt: skip
-    unshielded = simulate(robot, nominal, q0, duration=args.duration, control_dt=args.control_dt, label="unshielded")
+    runs: dict[str, Trajectory] = {}
+    for label, controller in (("shielded", shield.wrap(nominal)), ("unshielded", nominal)):
+        with _step(f"simulating the {label} run ({args.duration:g} s)"):
+            runs[label] = simulate(
+                robot, controller, q0, duration=args.duration, control_dt=args.control_dt, label=label
+            )
+    shielded, unshielded = runs["shielded"], runs["unshielded"]
     paths = [shielded.save(out / "shielded.npz"), unshielded.save(out / "unshielded.npz")]
     print(
         f"{robot.name}: joint PD commanding every limited joint {DEMO_OVERSHOOT} rad past its upper limit, "
@@ -123,25 +149,24 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(comparison_table(robot, shielded, unshielded))
     print(f"shielded: {'VIOLATED' if shielded.violated else 'limits held'}; "
           f"unshielded: {'VIOLATED' if unshielded.violated else 'limits held'}")  # fmt: skip
-    if not (args.no_html and args.no_plot):
-        try:
-            viz = importlib.import_module("jointshield.viz")
-        except ImportError:
-            print("note: jointshield.viz is not available; skipping demo.html and demo.png")
-        else:
-            runs = {"shielded": shielded, "unshielded": unshielded}
-            if not args.no_html:
-                viz.export_html(robot, runs, out / "demo.html", shield=shield)
-                paths.append(out / "demo.html")
-            if not args.no_plot:
-                viz.plot(runs, robot, out / "demo.png", shield=shield)
-                paths.append(out / "demo.png")
+    if not args.no_html:
+        with _step("writing demo.html"):
+            viz.export_html(robot, runs, out / "demo.html", shield=shield)
+        paths.append(out / "demo.html")
+    if not args.no_plot:
+        with _step("drawing demo.png"):
+            viz.plot(runs, robot, out / "demo.png", shield=shield)
+        paths.append(out / "demo.png")
     for p in paths:
         print(f"wrote {p}")
     return 0
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .robot import Robot
+    from .shield import Shield
+    from .simulation import simulate
+
     robot = Robot.load(args.robot)
     nominal = _controller(robot, args.controller, args.target, args.kp, args.kd)
     controller = nominal if args.no_shield else Shield(robot, control_dt=args.control_dt).wrap(nominal)
@@ -156,6 +181,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
+    from .robot import Robot
+    from .shield import Shield
+
     robot = Robot.load(args.robot)
     print(f"{robot.name}: nq={robot.nq}, nv={robot.nv}, limited DoFs={int(robot.limited.sum())}")
     if robot.urdf_path is not None:
@@ -217,13 +245,9 @@ def _forward(tool: Callable[..., int], args: argparse.Namespace, **kwargs: str) 
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    try:
-        viz = importlib.import_module("jointshield.viz")
-    except ImportError as exc:
-        raise ConfigurationError(
-            f"'jointshield view' needs jointshield.viz, which could not be imported: {exc}"
-        ) from exc
-    return _forward(viz.view_main, args)
+    from .viz.view import view_main
+
+    return _forward(view_main, args)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -266,7 +290,7 @@ def main_parser() -> argparse.ArgumentParser:
     info.add_argument("--control-dt", type=float, default=1e-3, help="control period [s]")
     info.set_defaults(func=_cmd_info)
 
-    view = sub.add_parser("view", help="view saved trajectories (needs jointshield.viz)")
+    view = sub.add_parser("view", help="view saved trajectories: HTML animation, figure or live meshcat viewer")
     view.add_argument("args", nargs=argparse.REMAINDER, help="arguments for the viewer")
     view.set_defaults(func=_cmd_view)
 
@@ -283,11 +307,26 @@ def view_parser() -> argparse.ArgumentParser:
         description="Export trajectories (.npz) to a self-contained HTML animation and/or a figure.",
     )
     p.add_argument("runs", nargs="+", help="trajectory files written by Trajectory.save (.npz)")
-    p.add_argument("--robot", help="robot name, profile or URDF (default: the trajectory's meta['robot'])")
+    p.add_argument(
+        "--robot", help="robot name, profile or URDF (default: the URDF the runs recorded, else meta['robot'])"
+    )
+    p.add_argument(
+        "--package-dirs",
+        nargs="+",
+        metavar="DIR",
+        help="directories that package:// mesh URIs resolve against (the ones holding each package)",
+    )
     p.add_argument("--html", help="write the HTML animation here")
     p.add_argument("--plot", help="write the figure here (.png, .svg or .pdf)")
+    p.add_argument("--live", action="store_true", help="replay the runs in a live meshcat viewer")
+    p.add_argument("--zmq-url", help="live: the ZeroMQ URL of a running meshcat-server (default: start one)")
+    p.add_argument("--speed", type=float, default=1.0, help="live: playback speed, a multiple of real time (default 1)")
+    p.add_argument("--open", action="store_true", help="live: open the viewer in the web browser")
+    p.add_argument("--no-wait", action="store_true", help="live: return after playing instead of serving until Ctrl-C")
     p.add_argument("--fps", type=float, default=30.0, help="animation frames per second (default 30)")
-    p.add_argument("--no-shield", action="store_true", help="draw no bands and no energy (no default Shield)")
+    p.add_argument(
+        "--no-shield", action="store_true", help="draw no bands and no energy (neither a recorded nor a default shield)"
+    )
     return p
 
 
@@ -412,8 +451,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(args_list)
     except SystemExit as exc:
         return int(exc.code or 0)
+    return run_tool(lambda: int(args.func(args)))
+
+
+def run_tool(tool: Callable[[], int], prog: str = "") -> int:
+    """Run a command's body and turn its failures into one line on stderr and an exit status.
+
+    A :class:`~jointshield.errors.JointShieldError` or an ``OSError`` (a file that cannot be
+    read or written) prints ``[prog: ]error: <message>`` and gives 2; Ctrl-C gives 130. Every
+    ``python -m jointshield...`` tool runs its ``main`` through it.
+    """
+    head = f"{prog}: " if prog else ""
     try:
-        return int(args.func(args))
-    except JointShieldError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        return int(tool())
+    except (JointShieldError, OSError) as exc:
+        print(f"{head}error: {exc}".replace("\n", " "), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{head}interrupted", file=sys.stderr)
+        return 130

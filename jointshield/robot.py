@@ -200,6 +200,13 @@ class Robot:
     limited:
         Boolean mask: DoFs with finite limits ``lower < upper`` on a one-DoF joint whose
         ``nq == nv``. Continuous and unbounded joints are not shielded.
+    urdf_path, urdf_text:
+        The URDF the model was read from and its text (``None`` for a model built in code).
+    package_dirs:
+        Directories that ``package://`` mesh URIs resolve against.
+    visual_model:
+        A ``pin.GeometryModel`` of the visuals, for a model built in code; by default
+        :meth:`visual_geometry` reads them from the URDF.
     """
 
     model: pin.Model
@@ -209,6 +216,8 @@ class Robot:
     locked_joints: dict[str, float] = field(default_factory=dict)
     effort_override: Array | None = None
     velocity_override: Array | None = None
+    urdf_text: str | None = field(default=None, repr=False)
+    visual_model: Any = field(default=None, repr=False)
     dof_names: list[str] = field(init=False)
     lower: Array = field(init=False)
     upper: Array = field(init=False)
@@ -289,41 +298,100 @@ class Robot:
         name:
             A label; default the URDF's ``<robot name>``.
         """
-        if isinstance(package_dirs, (str, os.PathLike)):
-            package_dirs = [package_dirs]
         p = Path(path)
         _check_urdf(p)
+        text = p.read_text(encoding="utf-8", errors="replace")
+        return cls.from_urdf_string(
+            text,
+            package_dirs,
+            locked_joints=locked_joints,
+            effort_limit=effort_limit,
+            velocity_limit=velocity_limit,
+            name=name or None,
+            urdf_path=p,
+        )
+
+    @classmethod
+    def from_urdf_string(
+        cls,
+        text: str,
+        package_dirs: Sequence[str | os.PathLike[str]] = (),
+        *,
+        locked_joints: Mapping[str, float] | Sequence[str] = (),
+        effort_limit: Mapping[str, float] | Sequence[float] | float | None = None,
+        velocity_limit: Mapping[str, float] | Sequence[float] | float | None = None,
+        name: str | None = None,
+        urdf_path: str | os.PathLike[str] | None = None,
+    ) -> Robot:
+        """Load a fixed-base robot from the text of a URDF; the parameters are those of :meth:`from_urdf`.
+
+        ``urdf_path`` is where the text came from (recorded, and the directory relative mesh
+        paths resolve against); it need not exist.
+        """
+        if isinstance(package_dirs, (str, os.PathLike)):
+            package_dirs = [package_dirs]
+        where = str(urdf_path) if urdf_path is not None else "<URDF text>"
         try:
-            full = pin.buildModelFromUrdf(str(p))
+            full = pin.buildModelFromXML(text)
         except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare exceptions
-            raise RobotLoadError(f"Pinocchio could not parse URDF {p}: {exc}", str(p)) from exc
+            raise RobotLoadError(f"Pinocchio could not parse URDF {where}: {exc}", where) from exc
         if full.nv == 0:
-            raise RobotLoadError(f"URDF {p} has no movable joint", str(p))
-        locks = cls._lock_values(full, locked_joints)
-        model = full
-        if locks:
-            q_ref = pin.neutral(full)
-            ids = []
-            joint_names = list(full.names)
-            for jname, val in locks.items():
-                jid = joint_names.index(jname)
-                q_ref[full.joints[jid].idx_q] = val
-                ids.append(jid)
-            if full.nv == sum(full.joints[i].nv for i in ids):
-                raise RobotLoadError(f"URDF {p}: locking {sorted(locks)} leaves no movable joint", str(p))
-            try:
-                model = pin.buildReducedModel(full, ids, q_ref)
-            except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare exceptions
-                raise RobotLoadError(f"Pinocchio could not lock {sorted(locks)} in URDF {p}: {exc}", str(p)) from exc
+            raise RobotLoadError(f"URDF {where} has no movable joint", where)
+        model, locks = cls._locked_model(full, locked_joints, where)
         names = cls._dof_names(model)
+        stem = Path(urdf_path).stem if urdf_path is not None else "robot"
         return cls(
             model=model,
-            name=name or full.name or p.stem,
-            urdf_path=p.resolve(),
+            name=name or full.name or stem,
+            urdf_path=Path(urdf_path).resolve() if urdf_path is not None else None,
             package_dirs=tuple(str(d) for d in package_dirs),
             locked_joints=locks,
             effort_override=_per_dof(effort_limit, names, "effort_limit"),
             velocity_override=_per_dof(velocity_limit, names, "velocity_limit"),
+            urdf_text=text,
+        )
+
+    @classmethod
+    def from_model(
+        cls,
+        model: pin.Model,
+        *,
+        name: str | None = None,
+        effort_limit: Mapping[str, float] | Sequence[float] | float | None = None,
+        velocity_limit: Mapping[str, float] | Sequence[float] | float | None = None,
+        visual_model: Any = None,
+    ) -> Robot:
+        """Wrap a Pinocchio model built in code (``pin.Model``) without a URDF.
+
+        Parameters
+        ----------
+        model:
+            The model; its ``lowerPositionLimit``/``upperPositionLimit`` [rad or m],
+            ``effortLimit`` [N·m or N] and ``velocityLimit`` [rad/s or m/s] are read. It is
+            copied, so later changes to it do not reach the robot.
+        name:
+            A label; default ``model.name`` (or ``"robot"``).
+        effort_limit, velocity_limit:
+            Overrides of the model's limits, as in :meth:`from_urdf`.
+        visual_model:
+            A ``pin.GeometryModel`` of the visuals (for :func:`~jointshield.viz.export_html`
+            and the live viewer); without one the robot cannot be drawn.
+        """
+        if not isinstance(model, pin.Model):
+            raise ConfigurationError(f"model must be a pinocchio.Model; got {type(model).__name__}")
+        if model.nv == 0:
+            raise RobotLoadError(f"model {model.name!r} has no movable joint")
+        if visual_model is not None and not isinstance(visual_model, pin.GeometryModel):
+            raise ConfigurationError(
+                f"visual_model must be a pinocchio.GeometryModel; got {type(visual_model).__name__}"
+            )
+        names = cls._dof_names(model)
+        return cls(
+            model=pin.Model(model),
+            name=name or model.name or "robot",
+            effort_override=_per_dof(effort_limit, names, "effort_limit"),
+            velocity_override=_per_dof(velocity_limit, names, "velocity_limit"),
+            visual_model=visual_model,
         )
 
     @classmethod
@@ -409,17 +477,85 @@ class Robot:
         return cls.from_urdf(p.parent / str(data["urdf"]), dirs or [str(p.parent)], **kwargs)
 
     @classmethod
-    def load(cls, spec: str | os.PathLike[str]) -> Robot:
-        """Load from a URDF path, a profile path or name, or an example robot name."""
+    def load(cls, spec: str | os.PathLike[str], package_dirs: Sequence[str | os.PathLike[str]] = ()) -> Robot:
+        """Load from a URDF path, a profile path or name, or an example robot name.
+
+        ``package_dirs`` are added to the directories ``package://`` mesh URIs resolve against.
+        """
+        kind = cls.check_spec(spec)
+        s = str(spec)
+        extra = [str(d) for d in ([package_dirs] if isinstance(package_dirs, (str, os.PathLike)) else package_dirs)]
+        if kind == "urdf":
+            return cls.from_urdf(s, extra)
+        robot = cls.from_profile(s) if kind == "profile" else cls.from_example(s)
+        if extra:
+            robot.package_dirs = (*extra, *robot.package_dirs)
+        return robot
+
+    @staticmethod
+    def check_spec(spec: str | os.PathLike[str]) -> str:
+        """Say how :meth:`load` reads ``spec`` without loading it: ``"urdf"``, ``"profile"`` or ``"example"``.
+
+        Raises
+        ------
+        RobotLoadError
+            ``spec`` names a URDF or profile file that does not exist.
+        UnknownRobotError
+            ``spec`` is no file, profile or example robot; the message lists the known names.
+        """
         s = str(spec)
         if s.endswith(".urdf"):
-            return cls.from_urdf(s)
-        if s.endswith(".toml") or (profiles_dir() / f"{s}.toml").is_file():
-            return cls.from_profile(s)
+            if not Path(s).is_file():
+                raise RobotLoadError(f"URDF file not found: {s}", s)
+            return "urdf"
+        if s.endswith(".toml"):
+            if not Path(s).is_file():
+                raise RobotLoadError(f"profile not found: {s}", s)
+            return "profile"
+        if (profiles_dir() / f"{s}.toml").is_file():
+            return "profile"
         if s in EXAMPLE_ROBOTS:
-            return cls.from_example(s)
+            return "example"
         profiles = [x.stem for x in profiles_dir().glob("*.toml")]
         raise UnknownRobotError(s, dict.fromkeys([*EXAMPLE_ROBOTS, *profiles]))
+
+    def visual_geometry(self) -> Any:
+        """The visual ``pin.GeometryModel`` of :attr:`model`: :attr:`visual_model` if given, else
+        read from the URDF (its file, or its recorded text when the file is gone or changed).
+
+        Raises
+        ------
+        ConfigurationError
+            The robot has neither a URDF nor a visual model, or a mesh cannot be found (the
+            message names the ``package_dirs`` searched).
+        """
+        if self.visual_model is not None:
+            return self.visual_model
+        if self.urdf_text is None and self.urdf_path is None:
+            raise ConfigurationError(
+                f"robot {self.name!r} has no URDF and no visual_model; give Robot.from_model a visual_model to draw it"
+            )
+        dirs = list(self.package_dirs)
+        path = Path(self.urdf_path) if self.urdf_path is not None else None
+        if path is not None:
+            dirs.append(str(path.parent))
+        use_file = (
+            path is not None
+            and path.is_file()
+            and (self.urdf_text is None or path.read_text(errors="replace") == self.urdf_text)
+        )
+        where = str(self.urdf_path) if self.urdf_path is not None else "the URDF text"
+        try:
+            if use_file:
+                return pin.buildGeomFromUrdf(
+                    self.model, str(self.urdf_path), pin.GeometryType.VISUAL, package_dirs=dirs
+                )
+            return pin.buildGeomFromUrdfString(self.model, self.urdf_text, pin.GeometryType.VISUAL, package_dirs=dirs)
+        except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare exceptions
+            raise ConfigurationError(
+                f"could not build the visual geometry of {where}: {exc} (package_dirs searched: {dirs}; "
+                "for package:// meshes give the directory that holds the package, e.g. --package-dirs)"
+            ) from exc
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -430,6 +566,28 @@ class Robot:
             for k in range(jm.nv):
                 names[jm.idx_v + k] = model.names[j] if jm.nv == 1 else f"{model.names[j]}[{k}]"
         return names
+
+    @classmethod
+    def _locked_model(
+        cls, full: pin.Model, locked_joints: Mapping[str, float] | Sequence[str], where: str
+    ) -> tuple[pin.Model, dict[str, float]]:
+        """The model with ``locked_joints`` removed, and the values they are locked at."""
+        locks = cls._lock_values(full, locked_joints)
+        if not locks:
+            return full, locks
+        q_ref = pin.neutral(full)
+        ids = []
+        joint_names = list(full.names)
+        for jname, val in locks.items():
+            jid = joint_names.index(jname)
+            q_ref[full.joints[jid].idx_q] = val
+            ids.append(jid)
+        if full.nv == sum(full.joints[i].nv for i in ids):
+            raise RobotLoadError(f"URDF {where}: locking {sorted(locks)} leaves no movable joint", where)
+        try:
+            return pin.buildReducedModel(full, ids, q_ref), locks
+        except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare exceptions
+            raise RobotLoadError(f"Pinocchio could not lock {sorted(locks)} in URDF {where}: {exc}", where) from exc
 
     @staticmethod
     def _lock_values(model: pin.Model, locked: Mapping[str, float] | Sequence[str]) -> dict[str, float]:

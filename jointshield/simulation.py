@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from .errors import ConfigurationError, InvalidInputError
+from .record import robot_record, shield_record
 from .robot import Robot
 from .trajectory import Trajectory
 from .validation import real_array, real_number
@@ -156,6 +157,9 @@ def simulate(
         "lower": robot.lower.tolist(),
         "upper": robot.upper.tolist(),
         "effort_limit": robot.effort_limit.tolist(),
+        "velocity_limit": [x if math.isfinite(x) else None for x in robot.velocity_limit.tolist()],
+        "robot_source": robot_record(robot),
+        "shield": shield_record(controller),
     }
     meta = {k: (None if isinstance(val, float) and not math.isfinite(val) else val) for k, val in meta.items()}
     meta["lower"] = [x if math.isfinite(x) else None for x in robot.lower.tolist()]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,15 +92,26 @@ class Trajectory:
         p = Path(path)
         if not p.is_file():
             raise InvalidInputError(f"trajectory file not found: {p}")
+        what = f"{p} is not a jointshield trajectory (a .npz file written by Trajectory.save)"
         try:
-            with np.load(p, allow_pickle=False) as z:
+            z = np.load(p, allow_pickle=False)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise InvalidInputError(f"{what}: it is not a NumPy .npz archive") from exc
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise InvalidInputError(f"{what}: it holds a single array, not an archive")
+        try:
+            with z:
                 missing = [k for k in (*_ARRAYS, "meta") if k not in z.files]
                 if missing:
-                    raise InvalidInputError(f"{p} is not a jointshield trajectory: missing {missing}")
+                    raise InvalidInputError(f"{what}: it has no {', '.join(missing)}")
                 arrays = {k: np.array(z[k]) for k in _ARRAYS}
                 meta = json.loads(str(z["meta"]))
-        except (OSError, ValueError) as exc:
-            raise InvalidInputError(f"could not read trajectory {p}: {exc}") from exc
+        except InvalidInputError:
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise InvalidInputError(f"{what}: {exc}") from exc
+        if not isinstance(meta, dict):
+            raise InvalidInputError(f"{what}: its meta is not a JSON object")
         return cls(**arrays, meta=meta)
 
     def __len__(self) -> int:

@@ -184,4 +184,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from ..cli import run_tool
+
+    raise SystemExit(run_tool(main, "python -m jointshield.bench.recovery"))

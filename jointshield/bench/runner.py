@@ -655,6 +655,8 @@ def main(argv: Sequence[str] | None = None, *, prog: str | None = None) -> int:
     suite = Suite.default(quick=args.quick)
     if args.robots:
         suite.robots = list(args.robots)
+        for spec in suite.robots:  # a name that cannot load is a usage error, not a load_error row
+            Robot.check_spec(spec)
     if args.scenarios:
         suite.scenarios = list(args.scenarios)
     if args.rates:

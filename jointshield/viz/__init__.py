@@ -3,6 +3,7 @@
 :func:`export_html` writes one HTML file that replays one or more trajectories side by side
 in meshcat's three.js viewer; it opens from ``file://`` without a server or a network.
 :func:`plot` draws joint positions against their limits and bands, torques and energy.
+:func:`live` replays them in a live meshcat viewer (Pinocchio's ``MeshcatVisualizer``).
 :func:`view_main` is the ``jointshield view`` command line.
 
 Colour coding of the HTML animation: every visual of a link driven by a limited joint is
@@ -20,7 +21,8 @@ script are the package data files ``player.html``, ``player.css`` and ``player.j
 
 from .colors import BAND_COLOR, LIMIT_COLOR
 from .html import ExportResult, export_html
+from .live import live
 from .plot import plot
 from .view import view_main
 
-__all__ = ["BAND_COLOR", "ExportResult", "LIMIT_COLOR", "export_html", "plot", "view_main"]
+__all__ = ["BAND_COLOR", "ExportResult", "LIMIT_COLOR", "export_html", "live", "plot", "view_main"]

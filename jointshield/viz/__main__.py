@@ -1,7 +1,5 @@
 """``python -m jointshield.viz``: the ``jointshield view`` command."""
 
-import sys
-
 from .view import view_main
 
-sys.exit(view_main())
+raise SystemExit(view_main())

@@ -23,7 +23,7 @@ from ..errors import ConfigurationError, JointShieldError
 from ..robot import Robot
 from ..trajectory import Trajectory
 from .colors import BAND_COLOR, LIMIT_COLOR
-from .inputs import Array, check_trajectory, margins, trajectories
+from .inputs import Array, check_trajectory, frame_times, frames, margins, trajectories
 from .recorder import SceneRecorder, has_object
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -124,38 +124,6 @@ def _camera(points: Array, direction: Array, pad: float) -> tuple[Array, Array]:
     return target, direction / np.linalg.norm(direction) * dist
 
 
-def _resample_times(trajs: Mapping[str, Trajectory], fps: float) -> Array:
-    duration = max(float(tr.t[-1] - tr.t[0]) for tr in trajs.values())
-    n = int(math.floor(duration * fps + 1e-9)) + 1
-    return np.arange(n) / fps
-
-
-def _frames(robot: Robot, traj: Trajectory, times: Array) -> tuple[Array, Array]:
-    """Resample a trajectory at ``times`` [s] from its start.
-
-    Returns the configurations ``(F, nq)`` and, per frame, the smallest margin over the samples
-    since the previous frame ``(F, nv)`` [rad].
-    """
-    t = np.asarray(traj.t, dtype=float) - float(traj.t[0])
-    q = np.asarray(traj.q, dtype=float)
-    marg = margins(robot, traj)
-    qs = np.empty((times.size, robot.nq))
-    ms = np.empty((times.size, robot.nv))
-    ends = np.searchsorted(t, times + 1e-12, side="right")  # samples with t <= times[k]
-    for k, tk in enumerate(times):
-        i = int(min(max(ends[k] - 1, 0), t.size - 1))
-        if i + 1 < t.size:
-            a = (tk - t[i]) / (t[i + 1] - t[i])
-            qs[k] = pin.interpolate(robot.model, q[i], q[i + 1], float(min(max(a, 0.0), 1.0)))
-        else:
-            qs[k] = q[-1]
-        lo = int(ends[k - 1]) if k > 0 else 0
-        hi = max(int(ends[k]), lo + 1)
-        lo = min(lo, t.size - 1)
-        ms[k] = np.min(marg[lo : min(hi, t.size)], axis=0)
-    return qs, ms
-
-
 def export_html(
     robot: Robot,
     trajectory_or_dict: Trajectory | Mapping[str, Trajectory],
@@ -232,7 +200,7 @@ def export_html(
     for label, tr in trajs.items():
         check_trajectory(robot, label, tr)
     visual = _visual_model(robot)
-    times = _resample_times(trajs, float(fps))
+    times = frame_times(trajs, float(fps))
     bands = _bands(robot, shield)
     poses, states, summaries = _poses_and_states(robot, visual, trajs, times, bands)
 
@@ -271,17 +239,12 @@ def export_html(
 
 
 def _visual_model(robot: Robot) -> Any:
-    """Return the robot's visual ``pin.GeometryModel``, read from its URDF."""
-    if robot.urdf_path is None:
-        raise ConfigurationError(f"robot {robot.name!r} has no urdf_path; export_html needs the URDF's visuals")
-    try:
-        visual = pin.buildGeomFromUrdf(
-            robot.model, str(robot.urdf_path), pin.GeometryType.VISUAL, package_dirs=list(robot.package_dirs)
-        )
-    except Exception as exc:  # noqa: BLE001 - Pinocchio raises bare exceptions
-        raise ConfigurationError(f"could not build the visual geometry of {robot.urdf_path}: {exc}") from exc
+    """Return the robot's visual ``pin.GeometryModel`` (:meth:`Robot.visual_geometry`)."""
+    visual = robot.visual_geometry()
     if visual.ngeoms == 0:
-        raise ConfigurationError(f"robot {robot.name!r} has no visual geometry in {robot.urdf_path}")
+        raise ConfigurationError(
+            f"robot {robot.name!r} has no visual geometry in {robot.urdf_path or 'its visual_model'}"
+        )
     return visual
 
 
@@ -303,7 +266,7 @@ def _poses_and_states(
     states: dict[str, list[str]] = {}
     summaries: dict[str, float] = {}
     for label, tr in trajs.items():
-        qs, ms = _frames(robot, tr, times)
+        qs, ms = frames(robot, tr, times)
         frames_t: list[list[Array]] = []
         for qk in qs:
             pin.forwardKinematics(model, data, qk)

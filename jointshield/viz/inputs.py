@@ -1,10 +1,12 @@
-"""Checks and margins of the trajectories handed to the exports and the figures."""
+"""Checks, margins and frames of the trajectories handed to the exports, the live viewer and the figures."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..errors import InvalidInputError
@@ -13,7 +15,7 @@ from ..trajectory import Trajectory
 
 Array = NDArray[np.float64]
 
-__all__ = ["check_trajectory", "margins", "trajectories"]
+__all__ = ["check_trajectory", "frame_times", "frames", "margins", "trajectories"]
 
 
 def trajectories(trajectory_or_dict: Trajectory | Mapping[str, Trajectory]) -> dict[str, Trajectory]:
@@ -59,3 +61,36 @@ def margins(robot: Robot, traj: Trajectory) -> Array:
     if m.shape == (len(traj.t), robot.nv):
         return m
     return robot.limit_distance(np.asarray(traj.q, dtype=float))
+
+
+def frame_times(trajs: Mapping[str, Trajectory], fps: float) -> Array:
+    """Frame times [s] from 0 at ``fps`` [1/s] over the longest trajectory."""
+    duration = max(float(tr.t[-1] - tr.t[0]) for tr in trajs.values())
+    n = int(math.floor(duration * fps + 1e-9)) + 1
+    return np.arange(n) / fps
+
+
+def frames(robot: Robot, traj: Trajectory, times: Array) -> tuple[Array, Array]:
+    """Resample a trajectory at ``times`` [s] from its start.
+
+    Returns the configurations ``(F, nq)`` and, per frame, the smallest margin over the samples
+    since the previous frame ``(F, nv)`` [rad].
+    """
+    t = np.asarray(traj.t, dtype=float) - float(traj.t[0])
+    q = np.asarray(traj.q, dtype=float)
+    marg = margins(robot, traj)
+    qs = np.empty((times.size, robot.nq))
+    ms = np.empty((times.size, robot.nv))
+    ends = np.searchsorted(t, times + 1e-12, side="right")  # samples with t <= times[k]
+    for k, tk in enumerate(times):
+        i = int(min(max(ends[k] - 1, 0), t.size - 1))
+        if i + 1 < t.size:
+            a = (tk - t[i]) / (t[i + 1] - t[i])
+            qs[k] = pin.interpolate(robot.model, q[i], q[i + 1], float(min(max(a, 0.0), 1.0)))
+        else:
+            qs[k] = q[-1]
+        lo = int(ends[k - 1]) if k > 0 else 0
+        hi = max(int(ends[k]), lo + 1)
+        lo = min(lo, t.size - 1)
+        ms[k] = np.min(marg[lo : min(hi, t.size)], axis=0)
+    return qs, ms
