@@ -245,6 +245,10 @@ def _forward(tool: Callable[..., int], args: argparse.Namespace, **kwargs: str) 
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    try:  # --help and usage errors before the viewer (Pinocchio, meshcat) is imported
+        view_parser().parse_args(_rest(args.args))
+    except SystemExit as exc:
+        return int(exc.code or 0)
     from .viz.view import view_main
 
     return _forward(view_main, args)

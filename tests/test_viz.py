@@ -233,9 +233,9 @@ def test_plot_png_limits_bands_energy(tmp_path: Path, panda: js.Robot, panda_run
     img = np.asarray(Image.open(png).convert("RGB"))
     assert img.shape[0] > 500 and len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # written and not blank
     band = shield.parameters.band
-    assert len(fig.axes) == 2 * panda.nv + 1
+    assert len(fig.axes) == 3 * panda.nv + 1
     for i in range(panda.nv):
-        ax = fig.axes[2 * i]
+        ax = fig.axes[3 * i]
         lower = [ln for ln in ax.get_lines() if ln.get_gid() == "lower_limit"]
         upper = [ln for ln in ax.get_lines() if ln.get_gid() == "upper_limit"]
         assert len(lower) == len(upper) == 1
@@ -248,6 +248,11 @@ def test_plot_png_limits_bands_energy(tmp_path: Path, panda: js.Robot, panda_run
         # the position curve is the trajectory's
         curve = ax.get_lines()[0]
         np.testing.assert_allclose(curve.get_ydata(), runs["shielded"].q[:, panda.q_index[i]])
+        # the velocity panel: the trajectory's v against ±v_max
+        axv = fig.axes[3 * i + 1]
+        np.testing.assert_allclose(axv.get_lines()[0].get_ydata(), runs["shielded"].v[:, i])
+        vlim = sorted(float(ln.get_ydata()[0]) for ln in axv.get_lines() if ln.get_gid() == "velocity_limit")
+        np.testing.assert_allclose(vlim, [-panda.velocity_limit[i], panda.velocity_limit[i]])
     energy = [ln for ln in fig.axes[-1].get_lines() if ln.get_gid() == "energy"]
     assert len(energy) == 2
     tr = runs["shielded"]
@@ -257,7 +262,7 @@ def test_plot_png_limits_bands_energy(tmp_path: Path, panda: js.Robot, panda_run
 def test_plot_formats(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
     fig = viz.plot(planar_run, planar, tmp_path / "fig.svg")
     assert (tmp_path / "fig.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
-    assert len(fig.axes) == 2 * planar.nv  # no shield: no energy panel
+    assert len(fig.axes) == 3 * planar.nv  # no shield: no energy panel
     assert not [p for ax in fig.axes for p in ax.patches if p.get_gid() == "band"]
     viz.plot(planar_run, planar, tmp_path / "fig.pdf")
     assert (tmp_path / "fig.pdf").read_bytes().startswith(b"%PDF")

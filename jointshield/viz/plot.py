@@ -39,10 +39,11 @@ def plot(
 ) -> Figure:
     """Draw a trajectory (or several, overlaid) against the robot's limits.
 
-    One row per DoF: on the left the position [rad] with the limits (red dashed lines,
+    One row per DoF, three panels: the position [rad] with the limits (red dashed lines,
     ``gid`` ``"lower_limit"``/``"upper_limit"``) and, when a shield is given, its barrier
-    bands (amber, ``gid`` ``"band"``); on the right the applied torque τ (solid) against the
-    nominal τ_nom (dashed) [N·m] with the effort limits (grey dotted). A last row shows the
+    bands (amber, ``gid`` ``"band"``); the velocity v [rad/s] against ±v_max (red dashed,
+    ``gid`` ``"velocity_limit"``, where the robot has one); the applied torque τ (solid) against
+    the nominal τ_nom (dashed) [N·m] with the effort limits (grey dotted). A last row shows the
     energy of the complete system ``shield.energy(q, v)`` [J] when a shield is given.
 
     Parameters
@@ -62,7 +63,7 @@ def plot(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure; its axes are ``fig.axes`` (position and torque per DoF, then energy).
+        The figure; its axes are ``fig.axes``: position, velocity and torque per DoF, then energy.
 
     Raises
     ------
@@ -89,27 +90,32 @@ def plot(
             raise InvalidInputError(f"trajectory {label!r}: v has shape {np.shape(tr.v)}, expected (N, {robot.nv})")
     nv = robot.nv
     rows = nv + (1 if shield is not None else 0)
-    fig = Figure(figsize=(11.0, 1.7 * rows + 0.8), layout="constrained")
+    fig = Figure(figsize=(14.0, 1.7 * rows + 0.8), layout="constrained")
     FigureCanvasAgg(fig)
-    gs = fig.add_gridspec(rows, 2)
+    gs = fig.add_gridspec(rows, 3)
     band = np.asarray(shield.parameters.band, dtype=float) if shield is not None else None
     pos_axes: list[Any] = []
+    vel_axes: list[Any] = []
     tau_axes: list[Any] = []
     for i in range(nv):
         axp = fig.add_subplot(gs[i, 0], sharex=pos_axes[0] if pos_axes else None)
-        axt = fig.add_subplot(gs[i, 1], sharex=axp)
+        axv = fig.add_subplot(gs[i, 1], sharex=axp)
+        axt = fig.add_subplot(gs[i, 2], sharex=axp)
         pos_axes.append(axp)
+        vel_axes.append(axv)
         tau_axes.append(axt)
         _draw_dof(axp, axt, robot, i, trajs, band, max_points)
+        _draw_velocity(axv, robot, i, trajs, max_points)
     pos_axes[0].set_title("position against limits" + (" and barrier bands" if band is not None else ""), fontsize=10)
+    vel_axes[0].set_title("velocity against ±v_max", fontsize=10)
     tau_axes[0].set_title("applied τ (solid) against nominal τ_nom (dashed)", fontsize=10)
     pos_axes[0].legend(fontsize=7, loc="best")
     if shield is not None:
         axe = fig.add_subplot(gs[nv, :], sharex=pos_axes[0])
         _draw_energy(axe, shield, trajs, max_points)
     else:
-        pos_axes[-1].set_xlabel("t [s]")
-        tau_axes[-1].set_xlabel("t [s]")
+        for ax in (pos_axes[-1], vel_axes[-1], tau_axes[-1]):
+            ax.set_xlabel("t [s]")
     fig.suptitle(f"{robot.name}: {', '.join(trajs)}", fontsize=11)
     if path is not None:
         out = Path(path)
@@ -154,6 +160,20 @@ def _draw_dof(
     for ax in (axp, axt):
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
+
+
+def _draw_velocity(axv: Any, robot: Robot, i: int, trajs: Mapping[str, Trajectory], max_points: int) -> None:
+    """Draw the velocity of DoF ``i`` [rad/s] against its velocity limits on ``axv``."""
+    for k, tr in enumerate(trajs.values()):
+        sel = _decimate(len(tr.t), max_points)
+        axv.plot(np.asarray(tr.t)[sel], np.asarray(tr.v)[sel, i], color=_COLOURS[k % len(_COLOURS)], lw=1.2)
+    vmax = float(robot.speed_limit()[i])
+    if math.isfinite(vmax):
+        axv.axhline(vmax, color="red", ls="--", lw=1.0, gid="velocity_limit")
+        axv.axhline(-vmax, color="red", ls="--", lw=1.0, gid="velocity_limit")
+    axv.set_ylabel("v [rad/s]", fontsize=8)
+    axv.tick_params(labelsize=7)
+    axv.grid(alpha=0.3)
 
 
 def _draw_energy(axe: Any, shield: Shield, trajs: Mapping[str, Trajectory], max_points: int) -> None:
