@@ -29,7 +29,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from .shield import Shield, ShieldedController, ShieldParameters
     from .simulation import ContinuousResult, simulate, simulate_continuous
     from .trajectory import Trajectory
-    from .viz import ExportResult, export_html, plot
+    from .viz.html import ExportResult, export_html
+    from .viz.plot import plot
 
 __version__ = "0.1.0"
 

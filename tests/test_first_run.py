@@ -88,7 +88,9 @@ def test_view_a_custom_urdf_without_robot_flag(tmp_path: Path, capsys) -> None:
 def test_a_run_records_its_robot_and_shield(tmp_path: Path) -> None:
     robot = js.Robot.load("planar3")
     shield = js.Shield(robot, margin=0.02)
-    tr = js.Trajectory.load(js.simulate(robot, shield.wrap(js.ZeroTorque(robot)), robot.neutral(), duration=0.01).save(tmp_path / "r.npz"))
+    tr = js.Trajectory.load(
+        js.simulate(robot, shield.wrap(js.ZeroTorque(robot)), robot.neutral(), duration=0.01).save(tmp_path / "r.npz")
+    )
     src = tr.meta["robot_source"]
     assert src["urdf"] == str(robot.urdf_path) and src["urdf_text"] == robot.urdf_path.read_text()
     np.testing.assert_allclose(tr.meta["shield"]["band"], shield.parameters.band)

@@ -109,7 +109,62 @@ def planar_run(planar: js.Robot) -> js.Trajectory:
     return js.simulate(planar, js.JointPD(planar, planar.upper + 0.3, kp=50.0, kd=5.0), q0, None, 1.5, 1e-3)
 
 
+def _dom(html: Path) -> str:
+    """The DOM of ``html`` after Chromium ran its scripts (virtual time: no wall-clock wait)."""
+    exe = _browser()
+    if exe is None:
+        pytest.skip(f"no Chromium executable found (looked for {', '.join(BROWSERS)}); install chromium")
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:
+        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
+               "--disable-quic", "--proxy-server=127.0.0.1:9", "--proxy-bypass-list=<-loopback>",
+               f"--user-data-dir={profile}", "--virtual-time-budget=6000", "--dump-dom", html.resolve().as_uri()]  # fmt: skip
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False).stdout
+
+
 # ---------------------------------------------------------------------------------------------- HTML
+@pytest.mark.slow
+def test_panda_scene_loads_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> None:
+    shield, runs = panda_runs
+    html = tmp_path / "panda.html"
+    viz.export_html(panda, runs, html, shield=shield)
+    dom = _dom(html)
+    # the player marks the page when the scene, the clones and the animation are loaded
+    assert '<body data-ready="1">' in dom
+
+
+def test_panda_html_is_light(tmp_path: Path, panda: js.Robot, panda_runs) -> None:
+    shield, runs = panda_runs
+    light = viz.export_html(panda, runs, tmp_path / "light.html", shield=shield)
+    files = viz.export_html(panda, runs, tmp_path / "files.html", shield=shield, mesh_detail=None)
+    assert light.size_bytes < 0.4 * files.size_bytes
+    text = (tmp_path / "light.html").read_text()
+    data = json.loads(re.search(r'id="jointshield-data">(.*?)</script>', text, re.S).group(1))
+    # the two fingers share one mesh file: stored once, cloned in the page, in each robot
+    finger = [(s, d) for s, d in data["clones"] if d[-1] == "panda_rightfinger_0"]
+    assert [s[-1] for s, d in finger] == ["panda_leftfinger_0", "panda_rightfinger_0"]
+    with pytest.raises(js.ConfigurationError, match="mesh_detail"):
+        viz.export_html(panda, runs, tmp_path / "x.html", mesh_detail=1)
+
+
+def test_mesh_clustering_keeps_the_shape() -> None:
+    from jointshield.viz.meshes import cluster, triangles
+
+    robot = js.Robot.from_example("panda")
+    geom = robot.visual_geometry().geometryObjects[1]
+    v, f = triangles(geom.geometry)
+    v0, f0 = v.copy(), f.copy()
+    lv, lf = cluster(v, f, cells=48)
+    np.testing.assert_array_equal(v, v0)
+    np.testing.assert_array_equal(f, f0)
+    assert 0 < len(lf) < 0.8 * len(f) and lf.max() < len(lv) and lv.dtype == np.float32
+    assert np.all(lf[:, 0] != lf[:, 1]) and np.all(lf[:, 1] != lf[:, 2])
+    cell = np.linalg.norm(np.ptp(v, axis=0)) / 48
+    np.testing.assert_allclose(lv.min(axis=0), v.min(axis=0), atol=cell)
+    np.testing.assert_allclose(lv.max(axis=0), v.max(axis=0), atol=cell)
+
+
+@pytest.mark.slow
 def test_panda_html_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> None:
     shield, runs = panda_runs
     html = tmp_path / "panda.html"
@@ -136,6 +191,7 @@ def test_panda_html_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> 
     assert _red(coloured) > 0.003 > _red(late)
 
 
+@pytest.mark.slow
 def test_planar3_html_primitive_geometry(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
     html = tmp_path / "planar3.html"
     res = viz.export_html(planar, planar_run, html, fps=20)

@@ -24,6 +24,7 @@ from ..robot import Robot
 from ..trajectory import Trajectory
 from .colors import BAND_COLOR, LIMIT_COLOR
 from .inputs import Array, check_trajectory, frame_times, frames, margins, trajectories
+from .meshes import CELLS_PER_MESH, cluster, mesh_key, triangles
 from .recorder import SceneRecorder, has_object
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -135,6 +136,7 @@ def export_html(
     loop: bool = True,
     compress: bool = True,
     title: str | None = None,
+    mesh_detail: int | None = CELLS_PER_MESH,
 ) -> ExportResult:
     """Write a self-contained HTML animation of one or more trajectories.
 
@@ -177,6 +179,11 @@ def export_html(
         e.g. Chromium 80+, Firefox 113+, Safari 16.4+).
     title:
         The page title; default ``"<robot name>: <labels>"``.
+    mesh_detail:
+        Meshes are embedded as triangle arrays simplified on a grid of this many cells along
+        each mesh's diagonal (default :data:`~jointshield.viz.meshes.CELLS_PER_MESH`), in the
+        URDF's colour (``<material>``), each distinct mesh once; ``None`` embeds the mesh files
+        as they are (their own materials, a far larger page).
 
     Returns
     -------
@@ -194,6 +201,10 @@ def export_html(
 
     if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
         raise ConfigurationError(f"fps must be a positive number of frames per second; got {fps!r}")
+    if mesh_detail is not None and (
+        isinstance(mesh_detail, bool) or not isinstance(mesh_detail, int) or mesh_detail < 2
+    ):
+        raise ConfigurationError(f"mesh_detail must be a whole number of cells >= 2, or None; got {mesh_detail!r}")
     if spacing is not None and not (math.isfinite(spacing) and spacing > 0):
         raise ConfigurationError(f"spacing must be a positive distance [m]; got {spacing!r}")
     trajs = trajectories(trajectory_or_dict)
@@ -216,7 +227,7 @@ def export_html(
     window.compress = bool(compress)
     vis = meshcat.Visualizer(window=window)
     top = float(pts[:, 2].max()) + pad if pts.size else 0.5
-    anim, robots_js = _record(vis, window, robot, visual, poses, states, summaries, offsets, top, fps)
+    anim, robots_js = _record(vis, window, robot, visual, poses, states, summaries, offsets, top, fps, mesh_detail)
     vis["/Grid"].set_transform(_translation([target[0], target[1], 0.0]))
     vis.set_animation(anim, play=True, repetitions=1_000_000 if loop else 1)
 
@@ -301,6 +312,7 @@ def _record(
     offsets: dict[str, Array],
     top: float,
     fps: float,
+    cells: int | None,
 ) -> tuple[Any, list[dict[str, Any]]]:
     """Load one robot per trajectory into ``vis`` and record their animation.
 
@@ -323,18 +335,19 @@ def _record(
         for label in poses:
             root = f"{_ROOT}/{label}"
             vis[root].set_transform(_translation(offsets[label]))
+            names[label] = [f"{root}/visuals/{g.name}" for g in geoms]
             if first is None:
                 viz = MeshcatVisualizer(model, None, visual)
                 viz.initViewer(viewer=vis, open=False, loadModel=False)
                 viz.loadViewerModel(rootNodeName=root)
                 first = label
-            names[label] = [f"{root}/visuals/{g.name}" for g in geoms]
+                light = _lighten(vis, window, geoms, names[label], cells)
             for gi, g in enumerate(geoms):
                 node = names[label][gi]
                 if label != first:
                     window.clones.append((_split(vis[names[first][gi]].path.lower()), _split(vis[node].path.lower())))
-                T0 = applyScalingOnHomegeneousTransform(poses[label][0][gi], g.meshScale)
-                vis[node].set_transform(T0)
+                scale = np.ones(3) if gi in light else g.meshScale  # light meshes carry their scale
+                vis[node].set_transform(applyScalingOnHomegeneousTransform(poses[label][0][gi], scale))
             for k, frame in enumerate(poses[label]):
                 af = anim.at_frame(vis, k)
                 for gi in range(len(geoms)):
@@ -359,6 +372,39 @@ def _record(
             f"(check package_dirs {list(robot.package_dirs)})"
         )
     return anim, robots_js
+
+
+def _lighten(vis: Any, window: SceneRecorder, geoms: list[Any], nodes: list[str], cells: int | None) -> set[int]:
+    """Replace the mesh files meshcat embedded by decimated triangle arrays (:mod:`.meshes`).
+
+    A mesh used by several visuals is stored once and cloned in the page. Returns the indices
+    of the visuals replaced; ``cells=None`` keeps the files as they are.
+    """
+    import meshcat.geometry as mg
+
+    if cells is None:
+        return set()
+    done: dict[tuple[str, tuple[float, ...]], int] = {}
+    light: set[int] = set()
+    for gi, g in enumerate(geoms):
+        key = mesh_key(g)
+        if key is None:
+            continue
+        light.add(gi)
+        if key in done:  # the same file again: clone the first copy
+            vis[nodes[gi]].delete()
+            window.clones.append((_split(vis[nodes[done[key]]].path.lower()), _split(vis[nodes[gi]].path.lower())))
+            continue
+        tris = triangles(g.geometry)
+        if tris is None:  # pragma: no cover - mesh_key already checked
+            continue
+        v, f = cluster(*tris, cells=cells)
+        rgba = np.clip(np.asarray(g.meshColor, dtype=float), 0.0, 1.0)
+        colour = int(rgba[0] * 255) << 16 | int(rgba[1] * 255) << 8 | int(rgba[2] * 255)
+        material = mg.MeshLambertMaterial(color=colour, opacity=float(rgba[3]), transparent=bool(rgba[3] < 1.0))
+        vis[nodes[gi]].set_object(mg.TriangularMeshGeometry(v, f), material)
+        done[key] = gi
+    return light
 
 
 def _translation(p: Sequence[float] | Array) -> Array:
