@@ -19,15 +19,13 @@ def main() -> None:
     robot = js.Robot.from_example("panda")
     shield = js.Shield(robot)
     q0 = robot.neutral()
-    target = q0.copy()
-    target[robot.q_index[robot.limited]] = robot.upper[robot.limited] + 0.3  # 0.3 rad past every upper limit
-    pd = js.JointPD(robot, target)
+    pd = js.JointPD(robot, robot.past_limit_target(0.3))  # 0.3 rad past every upper limit
 
     start = time.perf_counter()
-    runs = {
-        "shielded": js.simulate(robot, shield.wrap(pd), q0, None, args.duration, 1e-3, label="shielded"),
-        "unshielded": js.simulate(robot, pd, q0, None, args.duration, 1e-3, label="unshielded"),
-    }
+    runs = {}
+    for label, controller in (("shielded", shield.wrap(pd)), ("unshielded", pd)):
+        print(f"simulating the {label} run ({args.duration:g} s at 1 kHz) ...", flush=True)
+        runs[label] = js.simulate(robot, controller, q0, None, args.duration, 1e-3, label=label)
     sim_s = time.perf_counter() - start
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -35,6 +33,7 @@ def main() -> None:
         tr.save(out / f"{label}.npz")
         print(f"{label:>10}: min margin {tr.min_margin.min():+.3f} rad, violated: {tr.violated}")
 
+    print("writing the HTML animation and the figure ...", flush=True)
     start = time.perf_counter()
     res = viz.export_html(robot, runs, out / "panda.html", shield=shield)
     html_s = time.perf_counter() - start

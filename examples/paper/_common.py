@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,7 +57,12 @@ def rollout(
     def inputs(t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
         return (None if u_nom is None else u_nom(t, q, v)), (None if w is None else w(t, q, v))
 
+    shown = [0.0]  # progress on stderr: a line each tenth of the simulated time
+
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        if t >= shown[0] + 0.1 * duration:
+            shown[0] = t
+            print(f"  t = {t:.1f} / {duration:g} s", file=sys.stderr, flush=True)
         q, v = y[:nv], y[nv:]
         un, ww = inputs(t, q, v)
         return np.concatenate([v, shield.acceleration(q, v, un, ww, t=t)])
