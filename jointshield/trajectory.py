@@ -92,18 +92,18 @@ class Trajectory:
         p = Path(path)
         if not p.is_file():
             raise InvalidInputError(f"trajectory file not found: {p}")
-        what = f"{p} is not a jointshield trajectory (a .npz file written by Trajectory.save)"
+        what = f"{p} is not a jointshield trajectory"
         try:
             z = np.load(p, allow_pickle=False)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise InvalidInputError(f"{what}: it is not a NumPy .npz archive") from exc
+            raise InvalidInputError(f"{what}: not a NumPy .npz archive (Trajectory.save writes one)") from exc
         if not isinstance(z, np.lib.npyio.NpzFile):
-            raise InvalidInputError(f"{what}: it holds a single array, not an archive")
+            raise InvalidInputError(f"{what}: a single array, not the archive Trajectory.save writes")
         try:
             with z:
                 missing = [k for k in (*_ARRAYS, "meta") if k not in z.files]
                 if missing:
-                    raise InvalidInputError(f"{what}: it has no {', '.join(missing)}")
+                    raise InvalidInputError(f"{what}: missing {', '.join(missing)} (not written by Trajectory.save)")
                 arrays = {k: np.array(z[k]) for k in _ARRAYS}
                 meta = json.loads(str(z["meta"]))
         except InvalidInputError:
