@@ -1,5 +1,6 @@
 """jointshield: joint limits that hold under torque control, by metric completion."""
 
+from .actuator import FRANKA_TORQUE_RATE, Actuator
 from .barriers import Arcsin, Atanh, Banded, Barrier, Log, band_envelope, band_profile, band_slopes
 from .controllers import BangBang, ComputedTorque, Controller, GravityCompensation, JointPD, ZeroTorque
 from .errors import (
@@ -25,6 +26,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ActuationError",
+    "Actuator",
     "Arcsin",
     "Atanh",
     "Banded",
@@ -37,6 +39,7 @@ __all__ = [
     "Controller",
     "EXAMPLE_ROBOTS",
     "ExportResult",
+    "FRANKA_TORQUE_RATE",
     "GeneralShield",
     "GravityCompensation",
     "InvalidInputError",

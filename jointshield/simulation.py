@@ -17,6 +17,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
+from .actuator import Actuator
 from .errors import ConfigurationError, InvalidInputError
 from .robot import Robot
 from .trajectory import Trajectory
@@ -60,6 +61,8 @@ def simulate(
     label: str = "",
     stop_on_violation: bool = False,
     external: Callable[[float, Array, Array], ArrayLike] | None = None,
+    actuator: Actuator | None = None,
+    actuator_initial: ArrayLike | None = None,
 ) -> Trajectory:
     """Run ``controller`` on the robot in a zero-order-hold loop.
 
@@ -98,6 +101,15 @@ def simulate(
         A torque the environment applies to the joints, ``(t, q, v) -> (nv,)`` [N·m]: a
         disturbance, not the actuators' torque, so it is added after the clipping. Evaluated
         on the true state once per control period and held over it.
+    actuator:
+        The robot's torque interface (:class:`~jointshield.Actuator`): a rate limit, a low-pass
+        filter, gravity added by the robot. It acts on the command after the ``delay``; the
+        plant's effort clipping comes after it. ``meta["rate_excess_steps"]`` and
+        ``meta["rate_excess"]`` [N·m per period] record the commands that changed faster than its
+        ``torque_rate``.
+    actuator_initial:
+        The command the interface holds when the run starts [N·m], ``(nv,)``; default the arm
+        held against gravity (see :meth:`~jointshield.Actuator.start`).
     """
     q, v = _state(robot, q0, v0)
     if not callable(controller):
@@ -108,6 +120,9 @@ def simulate(
     plant_robot = _plant(robot, plant)
     integrate = _Integrator(plant_robot, control_dt / nsub, nsub, integrator)
     effort = np.asarray(plant_robot.effort_limit, dtype=float)
+    if actuator is not None and not isinstance(actuator, Actuator):
+        raise ConfigurationError(f"actuator must be a jointshield.Actuator; got {type(actuator).__name__}")
+    interface = None if actuator is None else actuator.start(plant_robot, q, control_dt, actuator_initial)
     n = int(round(duration / control_dt))
     rng = np.random.default_rng(seed)
     T: Array = np.arange(n + 1, dtype=float) * control_dt
@@ -127,6 +142,8 @@ def simulate(
         TAU[k] = cmd
         pending.append(cmd)
         applied = pending.pop(0) if len(pending) > delay else pending[0]
+        if interface is not None:
+            applied = interface(applied, q)
         if clip:
             applied = np.clip(applied, -effort, effort)
         APP[k] = applied
@@ -156,11 +173,24 @@ def simulate(
         "lower": robot.lower.tolist(),
         "upper": robot.upper.tolist(),
         "effort_limit": robot.effort_limit.tolist(),
+        "actuator": None if actuator is None else _describe(actuator, robot.nv),
+        "rate_excess_steps": 0 if interface is None else interface.excess_steps,
+        "rate_excess": 0.0 if interface is None else interface.worst_excess,
     }
     meta = {k: (None if isinstance(val, float) and not math.isfinite(val) else val) for k, val in meta.items()}
     meta["lower"] = [x if math.isfinite(x) else None for x in robot.lower.tolist()]
     meta["upper"] = [x if math.isfinite(x) else None for x in robot.upper.tolist()]
     return Trajectory(T, Q, V, NOM, TAU, APP, MAR, meta)
+
+
+def _describe(actuator: Actuator, nv: int) -> dict[str, object]:
+    rate = actuator.rate(nv)
+    return {
+        "torque_rate": [x if math.isfinite(x) else None for x in rate.tolist()],
+        "limit_rate": bool(actuator.limit_rate),
+        "cutoff": actuator.cutoff,
+        "adds_gravity": bool(actuator.adds_gravity),
+    }
 
 
 def _check_period(duration: float, control_dt: float) -> None:

@@ -97,6 +97,10 @@ class ClosedLoop:
             return np.asarray(np.linalg.inv(mass_matrix(self.model, self.data, q)), dtype=float)
         return inverse_mass_matrix(self.model, self.data, q)
 
+    def gravity(self, q: Array) -> Array:
+        """:math:`g(q)` [N·m], ``(nv,)``."""
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
+
     def potential_energy(self, q: Array) -> float:
         """The robot's potential energy [J]."""
         return float(pin.computePotentialEnergy(self.model, self.data, q))

@@ -15,14 +15,26 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .parameters import GOVERNOR_DECAY, POSITION_WEIGHT, SIGMA_MAX, VELOCITY_WEIGHT
+from .braking import braking_speed_bound, governed_speed_bound, stopping_distance
+from .parameters import BRAKING_WATCH, GOVERNOR_DECAY, POSITION_WEIGHT, SIGMA_MAX, VELOCITY_WEIGHT
 
 Array = NDArray[np.float64]
 #: The acceleration [rad/s²] a recovering joint gathers its speed at, given which side of its
 #: range each limited DoF is on.
 GatherRate = Callable[[NDArray[np.bool_]], Array]
 
-__all__ = ["Envelope", "GatherRate", "Rows", "decayed"]
+__all__ = ["Envelope", "GatherRate", "RateLimitedBrake", "Rows", "decayed"]
+
+
+class RateLimitedBrake(NamedTuple):
+    """What the braking analysis under a torque-rate limit needs."""
+
+    #: Braking deceleration [rad/s²] per limited DoF.
+    deceleration: Array
+    #: Braking jerk [rad/s³] per DoF ``(nv,)``.
+    jerk: Array
+    #: Half-width of each limited DoF's held range [rad].
+    halfrange: Array
 
 
 class Rows(NamedTuple):
@@ -69,6 +81,11 @@ class Envelope:
         Whether the envelope bounds the speeds (off: only the recovery rows).
     banded:
         Whether the barrier is banded (then no position row applies outside the bands).
+    rate_limited:
+        Under a torque-rate limit, the :class:`RateLimitedBrake`. Then a limited DoF's
+        next-step speed toward its limit also keeps the rate-limited brake's stopping distance
+        within the held range, everywhere, and the velocity rows leave room to ramp the
+        acceleration down (:mod:`~jointshield.shield.braking`). ``None``: no rate limit.
     """
 
     def __init__(
@@ -84,6 +101,7 @@ class Envelope:
         control_dt: float,
         govern_velocity: bool,
         banded: bool,
+        rate_limited: RateLimitedBrake | None = None,
     ) -> None:
         self.limited = limited
         self.center = center
@@ -97,6 +115,7 @@ class Envelope:
         self.control_dt = control_dt
         self.govern_velocity = govern_velocity
         self.banded = banded
+        self.rate_limited = rate_limited
 
     def position_bounds(
         self, ql: Array, vl: Array, sig: Array, f1: Array | None, gather: GatherRate
@@ -137,13 +156,19 @@ class Envelope:
         lo = np.where(upper_side, -np.inf, -bound)
         return lo, hi
 
-    def rows(self, ql: Array, v: Array, sig: Array, f1: Array | None, gather: GatherRate) -> Rows:
+    def rows(
+        self, ql: Array, v: Array, sig: Array, f1: Array | None, gather: GatherRate, a: Array | None = None
+    ) -> Rows:
         """The envelope as :class:`Rows`: position rows on the limited DoFs first, then
         velocity-limit rows on every DoF with a velocity limit. A row's slack is measured in
         the velocity limit (the reference speed on a joint without one), so an overspeed costs
-        the same share of the limit on a light wrist as on a heavy shoulder.
+        the same share of the limit on a light wrist as on a heavy shoulder. Under a rate limit,
+        ``a`` ``(nv,)`` [rad/s²] is the acceleration of the candidate torque, where the braking
+        rows are linearised.
         """
         lo_p, hi_p = self.position_bounds(ql, v[self.limited], sig, f1, gather)
+        if self.rate_limited is not None and self.govern_velocity and a is not None:
+            lo_p, hi_p = self._braking_bounds(ql, v, a, sig, lo_p, hi_p)
         keep = np.isfinite(lo_p) | np.isfinite(hi_p)
         dofs, los, his = [self.limited[keep]], [lo_p[keep]], [hi_p[keep]]
         ws, units = [np.full(int(keep.sum()), POSITION_WEIGHT)], [self.reference_speed[keep]]
@@ -151,10 +176,68 @@ class Envelope:
         if self.govern_velocity and vr.size:
             cap = self.speed_limit[vr]
             dofs.append(vr)
-            los.append(decayed(-cap, v[vr], upper=False))
-            his.append(decayed(cap, v[vr], upper=True))
-            ws.append(np.full(vr.size, VELOCITY_WEIGHT))
+            if self.rate_limited is None:
+                los.append(decayed(-cap, v[vr], upper=False))
+                his.append(decayed(cap, v[vr], upper=True))
+            else:
+                jerk = self.rate_limited.jerk[vr]
+                his.append(
+                    np.minimum(decayed(cap, v[vr], upper=True), governed_speed_bound(v[vr], cap, jerk, self.control_dt))
+                )
+                los.append(
+                    -np.minimum(
+                        decayed(cap, -v[vr], upper=True), governed_speed_bound(-v[vr], cap, jerk, self.control_dt)
+                    )
+                )
+            ws.append(np.full(vr.size, VELOCITY_WEIGHT if self.rate_limited is None else POSITION_WEIGHT))
             units.append(cap)
         return Rows(
             np.concatenate(dofs), np.concatenate(los), np.concatenate(his), np.concatenate(ws), np.concatenate(units)
         )
+
+    def _toward(self, ql: Array, v: Array, a: Array) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+        """Per limited DoF: the distance to the held limit ahead [rad], and the next-step speed
+        [rad/s] and acceleration [rad/s²] toward it under ``a``, and which side it is on.
+        """
+        assert self.rate_limited is not None
+        upper_side = ql > self.center
+        sign = np.where(upper_side, 1.0, -1.0)
+        d = self.rate_limited.halfrange - np.abs(ql - self.center)
+        al = sign * a[self.limited]
+        return d, sign * v[self.limited] + al * self.control_dt, al, upper_side
+
+    def _braking_bounds(self, ql: Array, v: Array, a: Array, sig: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
+        """``(lo, hi)`` tightened by the rate-limited brake's rows where they may bind: the
+        stopping distance at the candidate is more than ``BRAKING_WATCH`` of the distance left.
+        """
+        brake = self.rate_limited
+        assert brake is not None
+        d, vn, an, upper_side = self._toward(ql, v, a)
+        jerk = brake.jerk[self.limited]
+        s = stopping_distance(vn, an, brake.deceleration, jerk)[0]
+        watch = (s + vn * self.control_dt > BRAKING_WATCH * d) & (sig < SIGMA_MAX)
+        if not watch.any():
+            return lo, hi
+        bound = braking_speed_bound(vn, an, d, brake.deceleration, jerk, self.control_dt)
+        bound = np.where(watch, bound, np.inf)
+        return np.where(upper_side, lo, np.maximum(lo, -bound)), np.where(upper_side, np.minimum(hi, bound), hi)
+
+    def holds(self, ql: Array, v: Array, a: Array) -> bool:
+        """Under a rate limit: whether the next-step state under the acceleration ``a``
+        ``(nv,)`` keeps every braking and velocity row (the shield may then send its torque
+        unchanged).
+        """
+        brake = self.rate_limited
+        assert brake is not None
+        dt = self.control_dt
+        d, vn, an, _ = self._toward(ql, v, a)
+        s = stopping_distance(vn, an, brake.deceleration, brake.jerk[self.limited])[0]
+        if (s + vn * dt > BRAKING_WATCH * d).any():
+            return False
+        vr = self.velocity_rows
+        if not vr.size:
+            return True
+        vnext = v[vr] + a[vr] * dt
+        cap, jerk = self.speed_limit[vr], brake.jerk[vr]
+        over = np.maximum(a[vr] * np.sign(vnext), 0.0)
+        return bool((np.abs(vnext) + over * over / (2.0 * jerk) <= cap).all())

@@ -65,19 +65,20 @@ def filter_torque(
     a: Array,
     rows: Rows,
     minv: Array,
-    effort: Array,
-    clip: bool,
+    scale: Array,
+    lower: Array,
+    upper: Array,
     control_dt: float,
 ) -> Filtered:
-    r"""The torque nearest to ``tau`` (saturated at ``effort`` when ``clip``) whose next-step
-    speeds :math:`v + \ddot q\,\Delta t` stay inside ``rows``, within the effort limits when
-    ``clip``; ``a`` is the acceleration under ``tau`` and changes by :math:`M^{-1}\Delta\tau`.
-    Torques are measured in units of the effort limits (1 where a DoF has none).
+    r"""The torque nearest to ``tau`` within the box ``[lower, upper]`` [N·m] (the effort limits,
+    and a rate limit's reach from the last torque) whose next-step speeds
+    :math:`v + \ddot q\,\Delta t` stay inside ``rows``; ``a`` is the acceleration under ``tau``
+    and changes by :math:`M^{-1}\Delta\tau`. Torques are measured in units of ``scale`` (the
+    effort limits, 1 where a DoF has none).
     """
     n, r = v.size, rows.dof.size
     dof, unit = rows.dof, rows.unit
-    scale = np.where((effort > 0.0) & np.isfinite(effort), effort, 1.0)
-    tau0 = np.minimum(np.maximum(tau, -effort), effort) if clip else tau.copy()
+    tau0 = np.minimum(np.maximum(tau, lower), upper)
     a0 = a + minv @ (tau0 - tau)
     vn = v[dof] + a0[dof] * control_dt
     A = np.zeros((r, n + r))
@@ -85,12 +86,8 @@ def filter_torque(
     A[:, n:] = -np.eye(r)
     H = np.ones(n + r)
     H[n:] = rows.weight
-    if clip:
-        bu_x, bl_x = (effort - tau0) / scale, (-effort - tau0) / scale
-    else:
-        bu_x, bl_x = np.full(n, np.inf), np.full(n, -np.inf)
-    bu = np.concatenate([bu_x, (rows.hi - vn) / unit])
-    bl = np.concatenate([bl_x, (rows.lo - vn) / unit])
+    bu = np.concatenate([(upper - tau0) / scale, (rows.hi - vn) / unit])
+    bl = np.concatenate([(lower - tau0) / scale, (rows.lo - vn) / unit])
     x, _, flag, _ = daqp.solve(
         np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
     )

@@ -25,17 +25,20 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ConfigurationError
 from ..inertia import inverse_mass_matrix
 from ..robot import Robot
+from .braking import stopping_distance
 
 Array = NDArray[np.float64]
 
 __all__ = [
     "ACCELERATION_SAFETY",
     "BAND_MAX_SHARE",
+    "BRAKING_WATCH",
     "BAND_MIN_SHARE",
     "BAND_PERIODS",
     "DAMPING_RATE",
     "GOVERNOR_DECAY",
     "INERTIA_FLOOR",
+    "JERK_SHARE",
     "MARGIN",
     "MARGIN_MAX_SHARE",
     "MARGIN_SHARE",
@@ -49,12 +52,14 @@ __all__ = [
     "VELOCITY_WEIGHT",
     "brake_acceleration",
     "braking_distance",
+    "braking_jerk",
     "default_band",
     "default_damping",
     "default_margin",
     "derive_parameters",
     "dynamic_bounds",
     "per_limited",
+    "rate_limited_braking_distance",
     "recovery_ramp",
     "recovery_speed",
     "reference_speed",
@@ -91,6 +96,10 @@ RAMP_BAND_SHARE = 0.1
 RAMP_PERIODS = 4.0
 #: Factor on the sampled acceleration bound that covers the velocity terms.
 ACCELERATION_SAFETY = 1.5
+#: Share of the distance left to the held limit past which the rate-limited brake's rows act.
+BRAKING_WATCH = 0.5
+#: Share of a joint's own rate-limited jerk the braking analysis counts on.
+JERK_SHARE = 0.5
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9
 
@@ -134,6 +143,11 @@ class ShieldParameters:
     acceleration_bound:
         Bound on :math:`|\ddot q_i|` under any torque within the effort limits over sampled
         configurations, with a factor 1.5 for the velocity terms [rad/s²].
+    torque_rate:
+        The torque-rate limit [N·m/s], ``inf`` where there is none.
+    braking_jerk:
+        The jerk [rad/s³] the braking analysis counts on under the rate limit:
+        ``JERK_SHARE · torque_rate / ((1 + e) M_ii,max)``; ``inf`` without a rate limit.
     """
 
     inertia_max: Array
@@ -150,6 +164,8 @@ class ShieldParameters:
     recovery_ramp: Array
     speed_limit: Array
     acceleration_bound: Array
+    torque_rate: Array
+    braking_jerk: Array
 
 
 def dynamic_bounds(robot: Robot, model: pin.Model, samples: int, seed: int) -> tuple[Array, Array, Array]:
@@ -226,6 +242,26 @@ def recovery_ramp(margin: Array, band: Array, v_recover: Array, control_dt: floa
     return np.maximum(np.where(margin > 0.0, margin, RAMP_BAND_SHARE * band), RAMP_PERIODS * v_recover * control_dt)
 
 
+def braking_jerk(torque_rate: Array | None, inertia_max: Array, inertia_error: float) -> Array:
+    """The jerk [rad/s³] a rate-limited brake is counted on for, per DoF: ``JERK_SHARE`` of
+    the rate over the largest inertia of the heaviest plant (the share leaves room for the
+    other joints' reactions and for gravity changing with q); ``inf`` without a rate limit.
+    """
+    if torque_rate is None:
+        return np.full(inertia_max.shape, np.inf)
+    return JERK_SHARE * torque_rate / ((1.0 + float(inertia_error)) * inertia_max)
+
+
+def rate_limited_braking_distance(speed_limit: Array, a_brake: Array, jerk: Array) -> Array:
+    """Distance [rad] to stop from the velocity limit at zero acceleration under the rate-limited
+    brake (:func:`~jointshield.shield.braking.stopping_distance`); ``inf`` without a limit.
+    """
+    finite = np.isfinite(speed_limit)
+    v = np.where(finite, speed_limit, 0.0)
+    s = stopping_distance(v, np.zeros_like(v), a_brake, jerk)[0]
+    return np.where(finite, s, np.inf)
+
+
 def per_limited(x: ArrayLike, robot: Robot, what: str) -> Array:
     """A user's scalar or ``(nv,)`` value, as ``(n_limited,)`` on the limited DoFs (finite)."""
     arr = np.asarray(x, dtype=float)
@@ -262,13 +298,15 @@ def derive_parameters(
     band: ArrayLike | None = None,
     band_share: Array | None = None,
     damping: ArrayLike | None = None,
+    torque_rate: Array | None = None,
     samples: int = 256,
     seed: int = 0,
 ) -> ShieldParameters:
     """Every per-DoF quantity of a shield (see :class:`ShieldParameters`); ``margin``,
     ``band`` and ``damping`` as the user gave them (``None``: the defaults), or ``band_share``,
     the band as a share of half the held range (a :class:`~jointshield.barriers.Banded`
-    barrier's width). Raises :class:`~jointshield.errors.ConfigurationError` for a value out of
+    barrier's width). With a ``torque_rate`` ``(nv,)`` [N·m/s] the braking distance, and so the
+    default band, is that of the rate-limited brake (:func:`rate_limited_braking_distance`). Raises :class:`~jointshield.errors.ConfigurationError` for a value out of
     its range.
     """
     lim = robot.limited
@@ -285,7 +323,11 @@ def derive_parameters(
     a_brake = brake_acceleration(effort, g_max, m_max, inertia_error)
     vmax = robot.speed_limit()[lim]
     held = up - lo
-    d_brake = braking_distance(vmax, a_brake)
+    jerk = braking_jerk(torque_rate, m_all, inertia_error)
+    if torque_rate is None:
+        d_brake = braking_distance(vmax, a_brake)
+    else:
+        d_brake = rate_limited_braking_distance(vmax, a_brake, jerk[lim])
     if band_share is not None:
         b = np.broadcast_to(band_share, held.shape) * (0.5 * held)
     elif band is None:
@@ -316,4 +358,6 @@ def derive_parameters(
         recovery_ramp=_scatter(robot, recovery_ramp(mg, b, v_rec, control_dt)),
         speed_limit=_read_only(robot.speed_limit()),
         acceleration_bound=_read_only(a_bound),
+        torque_rate=_read_only(np.full(robot.nv, np.inf) if torque_rate is None else torque_rate),
+        braking_jerk=_read_only(jerk),
     )

@@ -48,7 +48,7 @@ from ..errors import ConfigurationError, InvalidInputError, LimitsError, Outside
 from ..robot import Robot
 from ..validation import flag, real_array, real_number, vector, whole_number
 from .dynamics import ClosedLoop
-from .envelope import Envelope
+from .envelope import Envelope, RateLimitedBrake
 from .filter import filter_torque
 from .parameters import ShieldParameters, derive_parameters
 from .terms import BarrierTerms
@@ -112,6 +112,20 @@ def _band_share(barrier: Barrier | None, n_limited: int) -> Array | None:
             f"Banded width must be a scalar or one value per limited joint ({n_limited}); got shape {w.shape}"
         )
     return np.broadcast_to(w, (n_limited,))
+
+
+def _rates(torque_rate: ArrayLike | None, robot: Robot) -> Array | None:
+    """The torque-rate limit as ``(nv,)`` [N·m/s] (``inf`` on a DoF without one), or ``None``."""
+    if torque_rate is None:
+        return None
+    r = real_array(torque_rate, "torque_rate", ConfigurationError)
+    r = np.full(robot.nv, float(r)) if r.ndim == 0 else r
+    if r.shape != (robot.nv,) or np.any(np.isnan(r)) or np.any(r <= 0.0):
+        raise ConfigurationError(
+            f"torque_rate must be > 0 [N·m/s] (inf for none), a scalar or shape ({robot.nv},); got {r.tolist()}"
+        )
+    r.setflags(write=False)
+    return r
 
 
 class Shield:
@@ -203,10 +217,14 @@ class Shield:
         margin: ArrayLike | None = None,
         inertia_error: float = 0.0,
         latency: int = 0,
+        torque_rate: ArrayLike | None = None,
+        gravity: Literal["included", "robot"] = "included",
         samples: int = 256,
         seed: int = 0,
     ) -> None:
         dt, k, kb, e = _check_options(robot, barrier, band, control_dt, gain, band_factor, inertia_error, outside)
+        if gravity not in ("included", "robot"):
+            raise ConfigurationError(f"gravity must be 'included' or 'robot'; got {gravity!r}")
         self.clip = flag(clip, "clip")
         self.govern_velocity = flag(govern_velocity, "govern_velocity")
         samples = whole_number(samples, "samples")
@@ -228,6 +246,8 @@ class Shield:
             raise LimitsError(f"effort limit missing (zero) for shielded joints {names}; pass effort_limit= to Robot")
         self._iv = lim
         self._iq = robot.q_index[lim]
+        #: The torque-rate limit per DoF [N·m/s] (``inf`` where none), or ``None``.
+        self.torque_rate = _rates(torque_rate, robot)
         #: The closed loop on the shield's own copy of the model.
         self.dynamics = ClosedLoop(robot.model, lim)
         self.parameters: ShieldParameters = derive_parameters(
@@ -240,10 +260,15 @@ class Shield:
             band=band,
             band_share=_band_share(barrier, lim.size),
             damping=damping,
+            torque_rate=self.torque_rate,
             samples=samples,
             seed=seed,
         )
         self._setup(barrier, e)
+        #: ``"robot"``: nominal torques in and torques out exclude :math:`g(q)` (the robot adds it).
+        self.gravity = gravity
+        self._step = None if self.torque_rate is None else self.torque_rate * dt
+        self._last: Array | None = None
 
     def _setup(self, barrier: Barrier | None, inertia_error: float) -> None:
         """The per-step parts, from :attr:`parameters` on the limited DoFs."""
@@ -268,6 +293,9 @@ class Shield:
             self.control_dt,
             self.govern_velocity,
             self.terms.banded,
+            None
+            if self.torque_rate is None
+            else RateLimitedBrake(np.array(p.brake_acceleration[iv]), np.array(p.braking_jerk), halfrange),
         )
         self._m_ref = m_max
         self._margin = np.array(p.margin[iv])
@@ -276,6 +304,10 @@ class Shield:
         self._a_bound = np.array(p.acceleration_bound)
         self._inertia_error = inertia_error
         self._neg_effort = -self._effort
+        self._scale = np.where((self._effort > 0.0) & np.isfinite(self._effort), self._effort, 1.0)
+        free = np.full(self.robot.nv, np.inf)
+        #: The torques [N·m] allowed without a rate limit: the effort limits when clipping.
+        self._box = (self._neg_effort, self._effort) if self.clip else (-free, free)
 
     # ------------------------------------------------------------------ validation
     def _check(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike | None = None) -> tuple[Array, Array, Array | None]:
@@ -335,33 +367,115 @@ class Shield:
 
     # ------------------------------------------------------------------ public API
     def acceleration(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
-        r"""The closed-loop (complete system's) acceleration :math:`\ddot q`, ``(nv,)`` [rad/s²]."""
-        return self._shielded(*self._check(q, v, tau_nominal), dense=False)[1]
+        r"""The closed-loop (complete system's) acceleration :math:`\ddot q`, ``(nv,)`` [rad/s²].
 
-    def torque(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        With a ``torque_rate`` it reads the shield's torque history but does not add to it.
+        """
+        qa, va, ta, offset = self._inputs(q, v, tau_nominal)
+        return self._shielded(qa, va, ta, dense=False, box=self._rate_box(offset, None))[1]
+
+    def torque(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike, applied: ArrayLike | None = None) -> Array:
         r"""The torque to send to the robot for one control step, ``(nv,)`` [N·m].
 
         Equals ``tau_nominal`` exactly wherever every shielded joint is outside its band and
         every speed stays below its velocity limit over the next control period (and
-        ``tau_nominal`` is within the effort limits).
+        ``tau_nominal`` is within the effort limits, and within the rate limit's reach of the
+        last torque).
+
+        With a ``torque_rate``, the result differs from the torque currently applied by at
+        most ``torque_rate · control_dt`` per joint. That torque is ``applied`` when given (the
+        robot's report; required on the first call and after :meth:`reset`), else the one
+        this method returned last. With ``gravity="robot"``, ``tau_nominal``, ``applied`` and the
+        result exclude :math:`g(q)`.
         """
-        qa, va, ta = self._check(q, v, tau_nominal)
+        qa, va, ta, offset = self._inputs(q, v, tau_nominal)
+        box = self._rate_box(offset, applied)
+        sig = self.terms.depth(qa[self._iq])
+        tau = None
+        if self.terms.banded and sig.max() <= 0.0:
+            tau = self._transparent(qa, va, ta, box)
+        if tau is None:
+            tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box)[0]
+        return self._sent(tau, offset)
+
+    def torque_dense(
+        self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike, applied: ArrayLike | None = None
+    ) -> Array:
+        r"""Reference implementation of :meth:`torque` by dense linear algebra: builds
+        :math:`J`, :math:`\dot J \dot q`, :math:`\tilde M = M + J^\top J` with
+        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves.
+        """
+        qa, va, ta, offset = self._inputs(q, v, tau_nominal)
+        box = self._rate_box(offset, applied)
+        return self._sent(self._shielded(qa, va, ta, dense=True, box=box)[0], offset)
+
+    def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
+        """Dense reference for :meth:`acceleration`."""
+        qa, va, ta, offset = self._inputs(q, v, tau_nominal)
+        return self._shielded(qa, va, ta, dense=True, box=self._rate_box(offset, None))[1]
+
+    def reset(self, applied: ArrayLike | None = None) -> None:
+        """Forget the torque history, or set it to the torque ``applied`` now [N·m], ``(nv,)``
+        (without gravity when ``gravity="robot"``).
+        """
+        self._last = None if applied is None else vector(applied, self.robot.nv, "applied")
+
+    @property
+    def last_torque(self) -> Array | None:
+        """The torque the shield takes to be applied now (its history), or ``None``."""
+        return None if self._last is None else self._last.copy()
+
+    def _inputs(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> tuple[Array, Array, Array, Array | None]:
+        """The checked state and nominal torque, the nominal with gravity, and the gravity
+        offset between the robot's torques and the shield's (``None`` when torques include it).
+        """
+        qa, va, ta = self._check(q, v, tau)
         if ta is None:  # pragma: no cover - _check returns a torque when given one
             raise InvalidInputError("tau_nominal is required")
-        sig = self.terms.depth(qa[self._iq])
-        if self.terms.banded and sig.max() <= 0.0:
-            tau = self._transparent(qa, va, ta)
-            if tau is not None:
-                return tau
-        return self._shielded(qa, va, ta, dense=False, sig=sig)[0]
+        if self.gravity == "included":
+            return qa, va, ta, None
+        offset = self.dynamics.gravity(qa)
+        return qa, va, ta + offset, offset
 
-    def _transparent(self, q: Array, v: Array, tau: Array) -> Array | None:
+    def _rate_box(self, offset: Array | None, applied: ArrayLike | None) -> tuple[Array, Array] | None:
+        """The torques [N·m] (with gravity) the rate limit allows this step, clipped to the
+        effort limits, or ``None`` without a rate limit. Where the two do not meet (a torque
+        applied beyond the effort limit), the torque moves back at the full rate.
+        """
+        if self._step is None:
+            return None
+        if applied is not None:
+            self._last = vector(applied, self.robot.nv, "applied")
+        if self._last is None:
+            raise InvalidInputError(
+                "the shield has a torque_rate but no torque history: pass applied= (the torque the robot "
+                "applies now) on the first call, or call reset(applied)"
+            )
+        last = self._last if offset is None else self._last + offset
+        lo = np.maximum(self._box[0], last - self._step)
+        hi = np.minimum(self._box[1], last + self._step)
+        lo, hi = np.where(lo > hi, hi, lo), np.where(lo > hi, lo, hi)
+        return lo, hi
+
+    def _sent(self, tau: Array, offset: Array | None) -> Array:
+        out = tau if offset is None else tau - offset
+        if self._step is not None:
+            self._last = out.copy()
+        return out
+
+    def _transparent(self, q: Array, v: Array, tau: Array, box: tuple[Array, Array] | None) -> Array | None:
         """Outside every band: the nominal torque (saturated) when no speed would pass its
-        velocity limit over the next period, else ``None`` (the full step decides).
+        velocity limit over the next period and the rate limit allows it, else ``None`` (the
+        full step decides).
         """
         tau_c = np.minimum(np.maximum(tau, self._neg_effort), self._effort) if self.clip else tau.copy()
+        if box is not None and ((tau_c < box[0]) | (tau_c > box[1])).any():
+            return None
         vr = self.envelope.velocity_rows
         cap = self.envelope.speed_limit
+        if box is not None and self.govern_velocity:
+            a = self.dynamics.forward(q, v, tau_c)
+            return tau_c if self.envelope.holds(q[self._iq], v, a) else None
         if not self.govern_velocity or not vr.size:
             return tau_c
         if not (np.abs(v[vr]) + self._a_bound[vr] * self.control_dt > cap[vr]).any():
@@ -372,26 +486,20 @@ class Shield:
             return tau_c
         return None
 
-    def torque_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
-        r"""Reference implementation of :meth:`torque` by dense linear algebra: builds
-        :math:`J`, :math:`\dot J \dot q`, :math:`\tilde M = M + J^\top J` with
-        :func:`pinocchio.crba` and :func:`pinocchio.nonLinearEffects`, and solves.
-        """
-        return self._shielded(*self._check(q, v, tau_nominal), dense=True)[0]
-
-    def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
-        """Dense reference for :meth:`acceleration`."""
-        return self._shielded(*self._check(q, v, tau_nominal), dense=True)[1]
-
     def _shielded(
-        self, q: Array, v: Array, tau: Array | None, *, dense: bool, sig: Array | None = None
+        self,
+        q: Array,
+        v: Array,
+        tau: Array,
+        *,
+        dense: bool,
+        sig: Array | None = None,
+        box: tuple[Array, Array] | None = None,
     ) -> tuple[Array, Array]:
-        """The whole step: input forces, the complete closed loop, and, when its torque exceeds
-        an effort limit or its next-step speeds leave the envelope, the filter.
-        Returns ``(tau, a)``.
+        """The whole step: input forces, the complete closed loop, and, when its torque leaves
+        the effort limits or the rate ``box``, or its next-step speeds leave the envelope, the
+        filter. Returns ``(tau, a)``.
         """
-        if tau is None:  # pragma: no cover - every caller passes a torque
-            raise InvalidInputError("tau_nominal is required")
         iv, ql = self._iv, q[self._iq]
         sig = self.terms.depth(ql) if sig is None else sig
         f1 = f2 = None
@@ -401,13 +509,19 @@ class Shield:
         tau_in = self._input(tau, v[iv], sig, f1)
         solve = self.dynamics.dense if dense else self.dynamics.fast
         tau_out, a = solve(q, v, tau_in, f1, f2)
-        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v))
+        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v), a)
         vn = v[rows.dof] + a[rows.dof] * self.control_dt
-        over = self.clip and bool((np.abs(tau_out) > self._effort).any())
-        if over or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
+        lower, upper = self._box if box is None else box
+        if box is None:
+            outside = self.clip and bool((np.abs(tau_out) > self._effort).any())
+        else:
+            outside = bool(((tau_out < lower) | (tau_out > upper)).any())
+        if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
             minv = self.dynamics.inverse_mass(q, dense)
-            tau_out, a, _ = filter_torque(v, tau_out, a, rows, minv, self._effort, self.clip, self.control_dt)
-        if self.clip:
+            tau_out, a, _ = filter_torque(v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt)
+        if box is not None:
+            np.minimum(np.maximum(tau_out, lower, out=tau_out), upper, out=tau_out)
+        elif self.clip:
             np.minimum(np.maximum(tau_out, self._neg_effort, out=tau_out), self._effort, out=tau_out)
         return tau_out, a
 
@@ -489,9 +603,12 @@ class ShieldedController:
         self.last_nominal: Array = np.zeros(shield.robot.nv)
         self._sent: list[Array] = []
 
-    def reset(self) -> None:
-        """Forget the torques sent so far (call before a new run with a latency)."""
+    def reset(self, applied: ArrayLike | None = None) -> None:
+        """Forget the torques sent so far (call before a new run), and with ``applied`` tell the
+        shield the torque the robot applies now (see :meth:`Shield.reset`).
+        """
         self._sent.clear()
+        self.shield.reset(applied)
 
     def __call__(self, t: float, q: Array, v: Array) -> Array:
         shield = self.shield
