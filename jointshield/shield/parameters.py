@@ -99,7 +99,7 @@ ACCELERATION_SAFETY = 1.5
 #: Share of the distance left to the held limit past which the rate-limited brake's rows act.
 BRAKING_WATCH = 0.5
 #: Share of a joint's own rate-limited jerk the braking analysis counts on.
-JERK_SHARE = 0.5
+JERK_SHARE = 0.25
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9
 
