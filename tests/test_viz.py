@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import base64
+import fcntl
 import json
+import os
 import re
 import shutil
+import signal
 import subprocess
+import sys
 import tempfile
+import threading
+from importlib import resources
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import pytest
@@ -27,39 +35,147 @@ def _browser() -> str | None:
     return None
 
 
+#: Seconds after which a render that has not finished is stopped (a hang guard; the slowest
+#: renders seen on a loaded 2-core machine took about a minute).
+RENDER_HANG_GUARD = 900.0
+
+#: Resolves once the player has set ``document.body.dataset.ready`` ("1", or "error"), two
+#: animation frames later, so that the scene it loaded has been drawn.
+_READY = """new Promise((resolve) => {
+  const ready = () => document.body && document.body.dataset.ready;
+  const done = () => {
+    if (!ready()) return false;
+    requestAnimationFrame(() => requestAnimationFrame(() => resolve(ready())));
+    return true;
+  };
+  if (!done()) {
+    new MutationObserver((_, observer) => done() && observer.disconnect())
+      .observe(document.documentElement, { attributes: true, childList: true, subtree: true });
+  }
+})"""
+
+
+class _DevTools:
+    """Chromium's DevTools protocol over ``--remote-debugging-pipe`` (NUL-terminated JSON on fds 3, 4)."""
+
+    def __init__(self, log: IO[bytes], send: int, receive: int) -> None:
+        self.log, self.ids, self.buffer, self.events = log, 0, b"", []
+        self.out, self.inp = os.fdopen(send, "wb", buffering=0), os.fdopen(receive, "rb")
+
+    def close(self) -> None:
+        self.out.close()
+        self.inp.close()
+
+    def _message(self) -> dict:
+        while b"\0" not in self.buffer:
+            chunk = self.inp.read1(1 << 16)
+            if not chunk:
+                self.log.seek(0)
+                err = self.log.read().decode(errors="replace")
+                raise AssertionError(f"Chromium closed its DevTools pipe: {err[-2000:]}")
+            self.buffer += chunk
+        raw, self.buffer = self.buffer.split(b"\0", 1)
+        msg = json.loads(raw)
+        if msg.get("method") == "Runtime.exceptionThrown":  # the page cannot be trusted to get ready
+            raise AssertionError(f"the page threw: {msg['params']['exceptionDetails']}")
+        return msg
+
+    def event(self, method: str) -> dict:
+        """The parameters of the next event ``method``, including those that arrived during a call."""
+        while True:
+            msg = self.events.pop(0) if self.events else self._message()
+            if msg.get("method") == method:
+                return msg["params"]
+
+    def call(self, method: str, session: str | None = None, **params: object) -> dict:
+        self.ids += 1
+        cmd: dict[str, object] = {"id": self.ids, "method": method, "params": params}
+        if session is not None:
+            cmd["sessionId"] = session
+        self.out.write(json.dumps(cmd).encode() + b"\0")
+        while True:
+            msg = self._message()
+            if msg.get("id") == self.ids:
+                assert "error" not in msg, f"{method}: {msg['error']}"
+                return msg["result"]
+            if "method" in msg:
+                self.events.append(msg)
+
+
+def _high_fd(fd: int) -> int:
+    """``fd`` moved to a number >= 10, so that the shell's ``3<&…`` and ``4>&…`` cannot clobber it."""
+    out = fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10)
+    os.close(fd)
+    return out
+
+
 def _screenshot(html: Path, fragment: str, out: Path) -> np.ndarray:
-    """Render ``html#fragment`` in headless Chromium with the network disabled; return RGB pixels."""
+    """Render ``html#fragment`` in headless Chromium with the network disabled; return RGB pixels.
+
+    The screenshot is taken once the page reports its scene loaded (``document.body.dataset.ready``)
+    and drawn, not after a time budget."""
     exe = _browser()
     if exe is None:
         pytest.skip(f"no Chromium executable found (looked for {', '.join(BROWSERS)}); install chromium")
-    # headless Chromium with swiftshader occasionally stalls on a loaded machine: one retry, fresh profile
-    for attempt in range(2):
-        with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:  # a killed Chromium leaves files
-            cmd = [
-                exe,
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--use-gl=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-                "--no-first-run",
-                "--proxy-server=127.0.0.1:9",
-                "--proxy-bypass-list=<-loopback>",
-                f"--user-data-dir={profile}",
-                "--window-size=800,600",
-                f"--screenshot={out}",
-                "--virtual-time-budget=6000",
-                html.resolve().as_uri() + "#" + fragment,
-            ]
-            try:
-                subprocess.run(cmd, capture_output=True, timeout=180, check=False)
-                break
-            except subprocess.TimeoutExpired:
-                if attempt == 1:
-                    raise
+    assert 'dataset.ready = "1"' in html.read_text(), f"{html.name} sets no ready marker to wait for"
+    with (
+        tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile,  # a killed Chromium leaves files
+        tempfile.TemporaryFile() as log,
+    ):
+        cmd = [
+            exe,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--use-gl=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--proxy-server=127.0.0.1:9",
+            "--proxy-bypass-list=<-loopback>",
+            f"--user-data-dir={profile}",
+            "--window-size=800,600",
+            "--remote-debugging-pipe",
+            "about:blank",
+        ]
+        to_r, to_w = map(_high_fd, os.pipe())
+        from_r, from_w = map(_high_fd, os.pipe())
+        shell = ["bash", "-c", f'exec "$@" 3<&{to_r} 4>&{from_w} {to_r}<&- {from_w}>&-', "bash", *cmd]
+        proc = subprocess.Popen(
+            shell, stdout=subprocess.DEVNULL, stderr=log, pass_fds=(to_r, from_w), start_new_session=True
+        )
+        os.close(to_r)
+        os.close(from_w)
+        devtools = _DevTools(log, to_w, from_r)
+        # a hang guard, not a performance check: a page that never gets ready would otherwise block
+        # the suite; killing Chromium closes its pipe and the wait fails with the browser's log
+        guard = threading.Timer(RENDER_HANG_GUARD, os.killpg, (proc.pid, signal.SIGKILL))
+        guard.start()
+        try:
+            target = devtools.call("Target.createTarget", url="about:blank")["targetId"]
+            session = devtools.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+            devtools.call("Page.enable", session)
+            devtools.call("Runtime.enable", session)
+            devtools.call(
+                "Emulation.setDeviceMetricsOverride", session, width=800, height=600, deviceScaleFactor=1, mobile=False
+            )
+            url = html.resolve().as_uri()
+            devtools.call("Page.navigate", session, url=url + "#" + fragment)
+            while not devtools.event("Page.frameNavigated")["frame"]["url"].startswith(url):
+                pass  # the blank page the target opened with
+            devtools.event("Page.loadEventFired")
+            ready = devtools.call("Runtime.evaluate", session, expression=_READY, awaitPromise=True, returnByValue=True)
+            state = ready["result"].get("value")
+            assert state == "1", f"{html.name}#{fragment}: the page reports ready={state!r}"
+            png = devtools.call("Page.captureScreenshot", session, format="png")["data"]
+            out.write_bytes(base64.b64decode(png))
+        finally:
+            guard.cancel()
+            devtools.close()
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert out.is_file(), f"Chromium wrote no screenshot for {html.name}#{fragment}"
     return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
 
@@ -107,6 +223,7 @@ def planar_run(planar: js.Robot) -> js.Trajectory:
 
 
 # ---------------------------------------------------------------------------------------------- HTML
+@pytest.mark.slow
 def test_panda_html_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> None:
     shield, runs = panda_runs
     html = tmp_path / "panda.html"
@@ -133,6 +250,7 @@ def test_panda_html_in_chromium(tmp_path: Path, panda: js.Robot, panda_runs) -> 
     assert _red(coloured) > 0.003 > _red(late)
 
 
+@pytest.mark.slow
 def test_planar3_html_primitive_geometry(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
     html = tmp_path / "planar3.html"
     res = viz.export_html(planar, planar_run, html, fps=20)
@@ -179,6 +297,42 @@ def test_export_errors_and_no_mutation(tmp_path: Path, planar: js.Robot, planar_
     np.testing.assert_array_equal(planar_run.q, q_before)
     assert planar_run.meta == meta_before
     assert not hasattr(planar.model, "jointshield")
+
+
+PLAYER_FILES = ("player.html", "player.css", "player.js")
+
+
+def test_player_files_are_package_data(tmp_path: Path, planar: js.Robot, planar_run: js.Trajectory) -> None:
+    files = {name: resources.files("jointshield.viz").joinpath(name) for name in PLAYER_FILES}
+    for name, f in files.items():
+        assert f.is_file(), f"{name} is not shipped in the jointshield.viz package"
+    html = tmp_path / "p.html"
+    viz.export_html(planar, planar_run, html, compress=False, title="planar & <co>")
+    text = html.read_text(encoding="utf-8")
+    script, style = (files[n].read_text(encoding="utf-8") for n in ("player.js", "player.css"))
+    assert "document.body.dataset.ready" in script and ".js-label" in style
+    # the page is player.html with its fields filled: the player's style and script verbatim, no field left
+    assert f"<style>\n{style}</style>" in text
+    assert f"<script>\n\n{script}\n</script>\n</body>" in text
+    assert "<title>planar &amp; &lt;co></title>" in text
+    template = files["player.html"].read_text(encoding="utf-8")
+    fields = re.findall(r"\{(\w+)\}", template)
+    assert sorted(fields) == ["animation", "data", "player", "scene", "style", "title", "viewer_js"]
+    assert not re.search(r"\{(" + "|".join(fields) + r")\}", text)
+    head = template[: template.index("{title}")]
+    assert text.startswith(head)
+
+
+def test_public_names_and_lazy_matplotlib() -> None:
+    assert viz.__all__ == sorted(viz.__all__)
+    assert {"ExportResult", "export_html", "plot", "view_main", "BAND_COLOR", "LIMIT_COLOR"} <= set(viz.__all__)
+    for name in viz.__all__:
+        assert getattr(viz, name) is not None
+    root = Path(js.__file__).resolve().parents[1]
+    code = "import sys, jointshield.viz; print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))"
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, check=True)
+    assert out.stdout.strip() == "[]"
 
 
 # ---------------------------------------------------------------------------------------------- figures
@@ -237,6 +391,18 @@ def test_view_main(tmp_path: Path, planar_run: js.Trajectory, capsys) -> None:
     assert "no_such_robot" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         viz.view_main([str(run)])
+
+
+def test_python_m_jointshield_viz(tmp_path: Path, planar_run: js.Trajectory) -> None:
+    run = planar_run.save(tmp_path / "run.npz")
+    root = Path(js.__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-m", "jointshield.viz", str(run), "--robot", "planar3", "--plot", str(tmp_path / "f.png")]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, check=False)
+    assert out.returncode == 0, out.stderr
+    assert f"wrote {tmp_path / 'f.png'}" in out.stdout and (tmp_path / "f.png").stat().st_size > 1000
+    out = subprocess.run([sys.executable, "-m", "jointshield.viz", "--help"], capture_output=True, text=True, env=env)
+    assert out.returncode == 0 and out.stdout.startswith("usage: jointshield view") and "--html" in out.stdout
 
 
 def test_view_main_panda_by_meta_name(tmp_path: Path, panda_runs) -> None:
