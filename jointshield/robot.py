@@ -197,6 +197,10 @@ class Robot:
         Effort limits [N·m or N].
     velocity_limit:
         Velocity limits [rad/s or m/s].
+    torque_rate:
+        Torque-rate limits of the robot's torque interface [N·m/s] (``inf`` where none is
+        known), from ``torque_rate=`` or a profile (panda's is Franka's 1000 N·m/s). The shield
+        uses it only when told: ``Shield(robot, torque_rate=robot.torque_rate)``.
     limited:
         Boolean mask: DoFs with finite limits ``lower < upper`` on a one-DoF joint whose
         ``nq == nv``. Continuous and unbounded joints are not shielded.
@@ -209,11 +213,13 @@ class Robot:
     locked_joints: dict[str, float] = field(default_factory=dict)
     effort_override: Array | None = None
     velocity_override: Array | None = None
+    torque_rate_override: Array | None = None
     dof_names: list[str] = field(init=False)
     lower: Array = field(init=False)
     upper: Array = field(init=False)
     effort_limit: Array = field(init=False)
     velocity_limit: Array = field(init=False)
+    torque_rate: Array = field(init=False)
     limited: NDArray[np.bool_] = field(init=False)
     q_index: NDArray[np.int64] = field(init=False)
 
@@ -257,7 +263,14 @@ class Robot:
                 arr[mask] = override[mask]
         self.effort_limit = eff
         self.velocity_limit = vel
-        for v in (self.lower, self.upper, self.effort_limit, self.velocity_limit, self.limited):
+        rate = np.full(nv, np.inf)
+        if self.torque_rate_override is not None:
+            given = np.isfinite(self.torque_rate_override)
+            if np.any(self.torque_rate_override[given] <= 0.0):
+                raise ConfigurationError(f"torque_rate must be > 0 [N·m/s]; got {self.torque_rate_override.tolist()}")
+            rate[given] = self.torque_rate_override[given]
+        self.torque_rate = rate
+        for v in (self.lower, self.upper, self.effort_limit, self.velocity_limit, self.limited, self.torque_rate):
             v.setflags(write=False)
 
     # ------------------------------------------------------------------ constructors
@@ -270,6 +283,7 @@ class Robot:
         locked_joints: Mapping[str, float] | Sequence[str] = (),
         effort_limit: Mapping[str, float] | Sequence[float] | float | None = None,
         velocity_limit: Mapping[str, float] | Sequence[float] | float | None = None,
+        torque_rate: Mapping[str, float] | Sequence[float] | float | None = None,
         name: str | None = None,
     ) -> Robot:
         """Load a fixed-base robot from a URDF.
@@ -286,6 +300,8 @@ class Robot:
         effort_limit, velocity_limit:
             Overrides of the URDF's limits: a scalar, one value per DoF of the reduced model,
             or a mapping ``joint name -> value``.
+        torque_rate:
+            The torque interface's rate limits [N·m/s], in the same forms (a URDF has none).
         name:
             A label; default the URDF's ``<robot name>``.
         """
@@ -324,6 +340,7 @@ class Robot:
             locked_joints=locks,
             effort_override=_per_dof(effort_limit, names, "effort_limit"),
             velocity_override=_per_dof(velocity_limit, names, "velocity_limit"),
+            torque_rate_override=_per_dof(torque_rate, names, "torque_rate"),
         )
 
     @classmethod
@@ -349,7 +366,8 @@ class Robot:
 
         Keys: ``name``; exactly one of ``urdf`` (relative to the profile) or ``example``;
         ``package_dirs`` (relative paths allowed); ``locked_joints`` (a table name → value, or
-        a list of names); tables ``effort_limit`` and ``velocity_limit`` (joint → value).
+        a list of names); tables ``effort_limit``, ``velocity_limit`` and ``torque_rate``
+        (joint → value), or one number for every joint.
         """
         p = Path(profile)
         if not p.suffix and not p.exists():
@@ -369,6 +387,7 @@ class Robot:
             "locked_joints",
             "effort_limit",
             "velocity_limit",
+            "torque_rate",
             "description",
         }
         unknown = sorted(set(data) - allowed)
@@ -385,6 +404,7 @@ class Robot:
             "locked_joints": (list, dict),
             "effort_limit": (dict, int, float, list),
             "velocity_limit": (dict, int, float, list),
+            "torque_rate": (dict, int, float, list),
         }
         for key, ok in types.items():
             if key in data and (not isinstance(data[key], ok) or isinstance(data[key], bool)):
@@ -400,7 +420,7 @@ class Robot:
         if not all(isinstance(d, str) for d in data.get("package_dirs", [])):
             raise RobotLoadError(f"profile {p}: 'package_dirs' must be an array of strings", str(p))
         kwargs: dict[str, Any] = {"name": data.get("name", p.stem)}
-        for key in ("locked_joints", "effort_limit", "velocity_limit"):
+        for key in ("locked_joints", "effort_limit", "velocity_limit", "torque_rate"):
             if key in data:
                 kwargs[key] = data[key]
         if "example" in data:

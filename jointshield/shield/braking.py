@@ -57,6 +57,16 @@ def stopping_distance(v: Array, a: Array, A: Array, J: Array) -> tuple[Array, Ar
     (deceleration ``A`` [rad/s²], jerk ``J`` [rad/s³]), and its gradient. Elementwise.
     """
     v, a = np.asarray(v, dtype=float), np.asarray(a, dtype=float)
+    unlimited = ~np.isfinite(J)
+    if np.any(unlimited):  # an unlimited rate brakes at -A at once
+        J = np.where(unlimited, 1.0, J)
+        s, ds_v, ds_a = stopping_distance(v, a, A, J)
+        v_out = np.maximum(v, 0.0)
+        return (
+            np.where(unlimited, v_out * v_out / (2.0 * A), s),
+            np.where(unlimited, v_out / A, ds_v),
+            np.where(unlimited, 0.0, ds_a),
+        )
     t1 = np.maximum((a + A) / J, 0.0)
     disc = a * a + 2.0 * J * v
     tp = np.where(disc >= 0.0, (a + np.sqrt(np.maximum(disc, 0.0))) / J, -np.inf)

@@ -115,7 +115,9 @@ def _band_share(barrier: Barrier | None, n_limited: int) -> Array | None:
 
 
 def _rates(torque_rate: ArrayLike | None, robot: Robot) -> Array | None:
-    """The torque-rate limit as ``(nv,)`` [N·m/s] (``inf`` on a DoF without one), or ``None``."""
+    """The torque-rate limit as ``(nv,)`` [N·m/s] (``inf`` on a DoF without one), or ``None``
+    (none given, or ``inf`` on every DoF).
+    """
     if torque_rate is None:
         return None
     r = real_array(torque_rate, "torque_rate", ConfigurationError)
@@ -124,6 +126,8 @@ def _rates(torque_rate: ArrayLike | None, robot: Robot) -> Array | None:
         raise ConfigurationError(
             f"torque_rate must be > 0 [N·m/s] (inf for none), a scalar or shape ({robot.nv},); got {r.tolist()}"
         )
+    if np.isinf(r).all():  # no DoF has a limit: the same as none
+        return None
     r.setflags(write=False)
     return r
 
@@ -195,6 +199,24 @@ class Shield:
         (:meth:`predict`), so a late torque does not overshoot the envelope. The history of
         sent torques lives in the controller :meth:`wrap` returns; a direct :meth:`torque`
         call sees no prediction.
+    torque_rate:
+        The torque-rate limit of the robot's torque interface [N·m/s], a scalar or ``(nv,)``
+        (``inf`` on a DoF without one; default none; ``robot.torque_rate`` has a profile's):
+        every torque :meth:`torque` returns differs from the torque applied before it by at
+        most ``torque_rate · control_dt`` per DoF, a hard guarantee. The shield is told the
+        applied torque (``applied=`` on the first call or when the robot reports it,
+        :meth:`reset`) and keeps its own history otherwise. Its braking analysis then counts
+        the torque as part of the state: a brake whose torque ramps at the rate
+        (:mod:`jointshield.shield.braking`), which sizes the default band and adds rows to the
+        envelope wherever its stopping distance nears the distance left, and velocity rows that
+        leave room to ramp the acceleration down. The recovery and the velocity governor stay
+        within the rate.
+    gravity:
+        ``"included"`` (default): nominal torques in and torques out include :math:`g(q)`.
+        ``"robot"``: the robot's torque interface adds :math:`g(q)` itself (Franka, UR direct
+        torque), so ``tau_nominal``, ``applied`` and the returned torque exclude it; the rate
+        limit applies to those torques and the effort limits to the joint torque with gravity,
+        where the robot applies them.
     samples:
         Number of random configurations used to bound inertia and gravity.
     seed:

@@ -1,0 +1,271 @@
+"""Rate-limited actuators: the torque interface model, the rate-limited brake and the shield's
+hard rate guarantee, against independent computations.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import jointshield as js
+from jointshield.shield.braking import braking_speed_bound, governed_speed_bound, stopping_distance
+
+PANDA_RATE = 1000.0
+
+
+@cache
+def robot(name: str) -> js.Robot:
+    return js.Robot.load(name)
+
+
+def gravity(r: js.Robot, q: np.ndarray) -> np.ndarray:
+    return np.array(pin.computeGeneralizedGravity(r.model, r.model.createData(), q))
+
+
+def simulated_brake(v: float, a: float, A: float, J: float, h: float = 2e-6) -> float:
+    """The farthest the brake takes the joint, by integrating ``a(t) = max(a − J t, −A)``."""
+    x = best = t = 0.0
+    while True:
+        acc = max(a - J * t, -A)
+        v += acc * h
+        x += v * h
+        t += h
+        best = max(best, x)
+        if v < 0.0 and acc <= 0.0:
+            return best
+
+
+# ---------------------------------------------------------------------------------------------- the brake
+def test_stopping_distance_against_the_integrated_brake() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        A, J = rng.uniform(5.0, 100.0), rng.uniform(50.0, 2000.0)
+        v, a = rng.uniform(-1.0, 3.0), rng.uniform(-2.0 * A, 2.0 * A)
+        s = float(stopping_distance(np.array(v), np.array(a), A, J)[0])
+        assert s == pytest.approx(simulated_brake(v, a, A, J), rel=2e-3, abs=1e-5)
+
+
+def test_stopping_distance_gradient_against_finite_differences() -> None:
+    rng = np.random.default_rng(1)
+    A, J = rng.uniform(5.0, 100.0, 200), rng.uniform(50.0, 2000.0, 200)
+    v, a = rng.uniform(-1.0, 3.0, 200), rng.uniform(-2.0, 2.0, 200) * A
+    _, ds_v, ds_a = stopping_distance(v, a, A, J)
+    e = 1e-6
+    fd_v = (stopping_distance(v + e, a, A, J)[0] - stopping_distance(v - e, a, A, J)[0]) / (2 * e)
+    fd_a = (stopping_distance(v, a + e, A, J)[0] - stopping_distance(v, a - e, A, J)[0]) / (2 * e)
+    np.testing.assert_allclose(ds_v, fd_v, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(ds_a, fd_a, rtol=1e-5, atol=1e-9)
+
+
+def test_an_unlimited_rate_brakes_in_the_classic_distance() -> None:
+    v, A = np.array([0.5, 2.0, 3.0]), np.array([10.0, 30.0, 80.0])
+    s = stopping_distance(v, np.zeros(3), A, np.full(3, 1e12))[0]
+    np.testing.assert_allclose(s, v * v / (2 * A), rtol=1e-6)
+
+
+def test_braking_speed_bound_is_exact_where_the_brake_is_linear() -> None:
+    # a' ≤ -A (already braking at A): S = v'²/(2A) exactly; the bound's row then is the tangent
+    A, J, dt, d = np.array([20.0]), np.array([500.0]), 1e-3, np.array([0.1])
+    vn, an = np.array([1.0]), np.array([-25.0])
+    hi = braking_speed_bound(vn, an, d, A, J, dt)
+    slope = vn / A + dt
+    np.testing.assert_allclose(hi, vn + (d - vn * vn / (2 * A) - vn * dt) / slope, rtol=1e-12)
+
+
+def test_governed_speed_bound_leaves_room_to_ramp_the_acceleration_down() -> None:
+    v, vmax, J, dt = np.array([0.0, 1.0, 2.4]), np.array([2.5, 2.5, 2.5]), np.array([300.0, 1e3, 5e4]), 1e-3
+    hi = governed_speed_bound(v, vmax, J, dt)
+    a = (hi - v) / dt
+    np.testing.assert_allclose(hi + a * a / (2 * J), vmax, rtol=1e-10)
+    assert governed_speed_bound(np.array([3.0]), np.array([2.5]), np.array([1e3]), dt)[0] == np.inf
+
+
+# ---------------------------------------------------------------------------------------------- the interface
+def test_the_low_pass_filter_follows_its_step_response() -> None:
+    r = robot("planar3")
+    act = js.Actuator(cutoff=100.0)
+    gamma = 1e-3 / (1e-3 + 1.0 / (2 * np.pi * 100.0))
+    state = act.start(r, r.neutral(), 1e-3, initial=np.zeros(r.nv))
+    out = [state(np.ones(r.nv), r.neutral())[0] for _ in range(20)]
+    np.testing.assert_allclose(out, 1.0 - (1.0 - gamma) ** np.arange(1, 21), rtol=1e-12)
+
+
+def test_the_rate_limiter_clamps_and_counts() -> None:
+    r = robot("planar3")
+    state = js.Actuator(torque_rate=100.0).start(r, r.neutral(), 1e-3, initial=np.zeros(r.nv))
+    np.testing.assert_allclose(state(np.array([1.0, -0.05, 0.0]), r.neutral()), [0.1, -0.05, 0.0])
+    assert state.excess_steps == 1 and state.worst_excess == pytest.approx(0.9)
+    free = js.Actuator(torque_rate=100.0, limit_rate=False).start(r, r.neutral(), 1e-3, initial=np.zeros(r.nv))
+    np.testing.assert_allclose(free(np.array([1.0, 0.0, 0.0]), r.neutral()), [1.0, 0.0, 0.0])
+    assert free.excess_steps == 1
+
+
+def test_an_interface_that_adds_gravity_holds_the_arm_at_zero_command() -> None:
+    r = robot("panda")
+    q0 = r.neutral()
+    run = js.simulate(r, lambda t, q, v: np.zeros(r.nv), q0, duration=0.2, actuator=js.Actuator(adds_gravity=True))
+    assert np.max(np.abs(run.q[-1] - q0)) < 1e-9
+    np.testing.assert_allclose(run.tau_applied[0], gravity(r, q0), rtol=1e-12)
+    fall = js.simulate(r, lambda t, q, v: np.zeros(r.nv), q0, duration=0.2)
+    assert np.max(np.abs(fall.q[-1] - q0)) > 1e-2  # a full-torque interface lets it fall
+
+
+def test_franka_defaults() -> None:
+    f = js.Actuator.franka()
+    assert (f.torque_rate, f.limit_rate, f.cutoff, f.adds_gravity) == (js.FRANKA_TORQUE_RATE, False, 100.0, True)
+    assert js.FRANKA_TORQUE_RATE == 1000.0
+    assert robot("panda").torque_rate.tolist() == [1000.0] * 7
+    assert np.all(np.isinf(robot("ur5").torque_rate))
+
+
+# ---------------------------------------------------------------------------------------------- the shield
+def test_a_rate_limited_shield_must_be_told_the_applied_torque() -> None:
+    r = robot("panda")
+    shield = js.Shield(r, torque_rate=PANDA_RATE)
+    with pytest.raises(js.InvalidInputError, match="no torque history"):
+        shield.torque(r.neutral(), np.zeros(r.nv), np.zeros(r.nv))
+    tau = shield.torque(r.neutral(), np.zeros(r.nv), np.zeros(r.nv), applied=np.zeros(r.nv))
+    np.testing.assert_array_equal(shield.last_torque, tau)
+    shield.reset()
+    assert shield.last_torque is None
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_every_returned_torque_is_within_the_rate_of_the_last(data: st.DataObject) -> None:
+    r = robot("panda")
+    shield = js.Shield(r, torque_rate=PANDA_RATE)
+    seed = data.draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    lim = r.limited
+    last = rng.uniform(-1.0, 1.0, r.nv) * r.effort_limit
+    shield.reset(applied=last)
+    for _ in range(15):
+        q = r.random_configuration(rng)
+        where = rng.uniform(-0.05, 0.2, lim.sum()) * (r.upper - r.lower)[lim]
+        up = rng.random(lim.sum()) < 0.5
+        q[r.q_index[lim]] = np.where(up, r.upper[lim] - where, r.lower[lim] + where)  # near, on, past limits
+        v = rng.normal(0.0, 1.0, r.nv) * r.velocity_limit * rng.choice([0.3, 1.0, 3.0])
+        nominal = rng.normal(0.0, 1.0, r.nv) * r.effort_limit * rng.choice([0.1, 1.0, 1e6])
+        tau = shield.torque(q, v, nominal)
+        assert np.all(np.isfinite(tau))
+        assert np.all(np.abs(tau - last) <= PANDA_RATE * 1e-3 * (1 + 1e-12))
+        assert np.all(np.abs(tau) <= r.effort_limit * (1 + 1e-12))
+        last = tau
+
+
+def test_transparent_wherever_the_nominal_respects_the_rate() -> None:
+    r = robot("panda")
+    shield = js.Shield(r, torque_rate=PANDA_RATE)
+    rng = np.random.default_rng(5)
+    mid = 0.5 * (r.upper + r.lower)
+    for _ in range(30):
+        q = mid + rng.uniform(-0.05, 0.05, r.nv)
+        v = rng.uniform(-0.1, 0.1, r.nv)
+        g = gravity(r, q)
+        applied = g + rng.uniform(-0.05, 0.05, r.nv)
+        nominal = applied + rng.uniform(-0.9, 0.9, r.nv) * 0.05  # well within the rate of the applied torque
+        np.testing.assert_array_equal(shield.torque(q, v, nominal, applied=applied), nominal)
+    # the same state with a nominal that jumps faster than the rate: the shield moves at the rate
+    out = shield.torque(q, v, applied + 5e-3 * r.effort_limit / r.effort_limit.max() + 1.0, applied=applied)
+    assert np.all(np.abs(out - applied) <= 1.0 + 1e-12)
+    assert np.any(np.abs(out - applied) > 0.99)
+
+
+def test_the_robot_gravity_mode_is_the_included_mode_without_g() -> None:
+    r = robot("panda")
+    included = js.Shield(r, torque_rate=PANDA_RATE)
+    robot_mode = js.Shield(r, torque_rate=PANDA_RATE, gravity="robot")
+    rng = np.random.default_rng(6)
+    for k in range(30):
+        q = r.random_configuration(rng)
+        i = np.flatnonzero(r.limited)[k % 7]
+        q[r.q_index[i]] = r.upper[i] - 0.02
+        v = rng.normal(size=r.nv)
+        g = gravity(r, q)
+        u_nom = rng.normal(size=r.nv) * 10.0
+        u_last = rng.normal(size=r.nv) * 5.0
+        u = robot_mode.torque(q, v, u_nom, applied=u_last)
+        tau = included.torque(q, v, u_nom + g, applied=u_last + g)
+        np.testing.assert_allclose(u + g, tau, rtol=0, atol=1e-9 * 87.0)
+    with pytest.raises(js.ConfigurationError, match="gravity must be"):
+        js.Shield(r, gravity="plant")
+
+
+def test_the_torque_rate_is_validated() -> None:
+    r = robot("panda")
+    for bad in (0.0, -1.0, [1.0, 2.0], np.nan):
+        with pytest.raises(js.ConfigurationError, match="torque_rate"):
+            js.Shield(r, torque_rate=bad)
+    with pytest.raises(js.ConfigurationError, match="torque_rate"):
+        js.Robot.from_example("ur5", torque_rate=-5.0)
+
+
+def test_without_a_rate_nothing_changes() -> None:
+    r = robot("panda")
+    plain, told = js.Shield(r), js.Shield(r, torque_rate=np.inf)
+    rng = np.random.default_rng(7)
+    assert plain.torque_rate is None
+    for _ in range(10):
+        q = r.random_configuration(rng)
+        v = rng.normal(size=r.nv)
+        tau = rng.normal(size=r.nv) * r.effort_limit
+        a = plain.torque(q, v, tau)
+        b = told.torque(q, v, tau, applied=np.zeros(r.nv))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * 87.0)
+
+
+# ---------------------------------------------------------------------------------------------- closed loop
+def run_behind_the_clamp(
+    r: js.Robot, rate: np.ndarray | float, controller: js.Controller, q0: np.ndarray, v0: np.ndarray, **kw: object
+) -> js.Trajectory:
+    init = gravity(r, q0)
+    return js.simulate(
+        r, controller, q0, v0, duration=1.5, actuator=js.Actuator(torque_rate=rate), actuator_initial=init, **kw
+    )
+
+
+def velocity_start(r: js.Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Every limited joint at its velocity limit toward its nearest limit, 10 % of its range away."""
+    lim = r.limited
+    q0, v0 = r.neutral(), np.zeros(r.nv)
+    up = np.arange(lim.sum()) % 2 == 1
+    span = (r.upper - r.lower)[lim]
+    q0[r.q_index[lim]] = np.where(up, r.upper[lim] - 0.1 * span, r.lower[lim] + 0.1 * span)
+    v0[lim] = np.where(up, 1.0, -1.0) * r.velocity_limit[lim]
+    return q0, v0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "scenario"),
+    [(n, s) for n in ("panda", "ur5", "ur10", "kinova") for s in ("pd_upper", "pd_lower", "bang", "velocity")],
+)
+def test_the_limits_hold_behind_a_rate_clamp_where_the_unshielded_arm_crosses(name: str, scenario: str) -> None:
+    r = robot(name)
+    rate = r.torque_rate if np.isfinite(r.torque_rate).all() else 5.0 * r.effort_limit
+    q0, v0 = r.neutral(), np.zeros(r.nv)
+    if scenario == "pd_upper":
+        nominal: js.Controller = js.JointPD(r, r.past_limit_target(0.3, "upper"), kp=400.0, kd=40.0)
+    elif scenario == "pd_lower":
+        nominal = js.JointPD(r, r.past_limit_target(0.3, "lower"), kp=100.0, kd=20.0)
+    elif scenario == "bang":
+        nominal = js.BangBang(r, 1)
+    else:
+        nominal = js.GravityCompensation(r)
+        q0, v0 = velocity_start(r)
+    shielded = js.Shield(r, torque_rate=rate).wrap(nominal)
+    shielded.reset(applied=gravity(r, q0))
+    run = run_behind_the_clamp(r, rate, shielded, q0, v0)
+    lim = r.limited
+    assert run.meta["rate_excess_steps"] == 0
+    assert float(run.margin[:, lim].min()) >= 0.0, f"{name}/{scenario} crossed a limit"
+    assert float(np.max(np.abs(run.v[:, lim]) / r.velocity_limit[lim])) <= 1.05
+    if scenario != "velocity":
+        bare = run_behind_the_clamp(r, rate, nominal, q0, v0, stop_on_violation=True)
+        assert bare.violated, f"{name}/{scenario}: unshielded behind the clamp never crossed"
