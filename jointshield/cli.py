@@ -34,6 +34,7 @@ __all__ = [
     "faults_parser",
     "main",
     "main_parser",
+    "rate_parser",
     "recovery_parser",
     "soak_parser",
     "step_cost_parser",
@@ -375,6 +376,19 @@ def faults_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=2.0, help="chatter: length of each run [s]")
     parser.add_argument("--wide", action="store_true", help="faults: larger noise and finer inertia levels")
     parser.add_argument("--figure", default=None, help="chatter: write a figure of Δτ/effort over time here")
+    return parser
+
+
+def rate_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.rate`` (:func:`jointshield.bench.rate.main`)."""
+    from .bench import rate
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.rate", description=_summary(rate))
+    parser.add_argument("--robots", nargs="+", default=list(rate.DEFAULT_ROBOTS), help="example robot names")
+    parser.add_argument(
+        "--cutoff", type=float, default=None, help="the interface's low-pass filter [Hz] (default none)"
+    )
+    parser.add_argument("--duration", type=float, default=2.0, help="length of each run [s]")
     return parser
 
 
