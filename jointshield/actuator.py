@@ -35,7 +35,7 @@ from .validation import flag, real_array, real_number
 
 Array = NDArray[np.float64]
 
-__all__ = ["FRANKA_TORQUE_RATE", "Actuator", "ActuatorState"]
+__all__ = ["Actuator", "ActuatorState", "FRANKA_TORQUE_RATE", "low_pass_gain"]
 
 #: libfranka's torque-rate limit ``kMaxTorqueRate`` [N·m/s] (1 N·m per 1 ms period).
 FRANKA_TORQUE_RATE = 1000.0
@@ -86,12 +86,7 @@ class Actuator:
 
     def gain(self, control_dt: float) -> float:
         """The low-pass filter's gain :math:`\\gamma` per period (1 without a filter)."""
-        if self.cutoff is None:
-            return 1.0
-        fc = real_number(self.cutoff, "cutoff")
-        if not (math.isfinite(fc) and fc > 0.0):
-            raise ConfigurationError(f"cutoff must be a positive frequency [Hz] or None; got {self.cutoff!r}")
-        return control_dt / (control_dt + 1.0 / (2.0 * math.pi * fc))
+        return low_pass_gain(self.cutoff, control_dt)
 
     def start(self, robot: Robot, q0: Array, control_dt: float, initial: ArrayLike | None = None) -> ActuatorState:
         """The interface's state at the start of a run. ``initial`` is the command it holds
@@ -107,6 +102,18 @@ class Actuator:
             if held.shape != (robot.nv,) or not np.all(np.isfinite(held)):
                 raise ConfigurationError(f"initial actuator torque must be finite with shape ({robot.nv},)")
         return ActuatorState(self, robot, held, self.rate(robot.nv) * control_dt, self.gain(control_dt))
+
+
+def low_pass_gain(cutoff: float | None, control_dt: float) -> float:
+    """The gain :math:`\\gamma = \\Delta t / (\\Delta t + 1/(2\\pi f_c))` of libfranka's first-order
+    low-pass filter per period of ``control_dt`` [s] at ``cutoff`` [Hz]; 1 without a filter.
+    """
+    if cutoff is None:
+        return 1.0
+    fc = real_number(cutoff, "cutoff")
+    if not (math.isfinite(fc) and fc > 0.0):
+        raise ConfigurationError(f"cutoff must be a positive frequency [Hz] or None; got {cutoff!r}")
+    return control_dt / (control_dt + 1.0 / (2.0 * math.pi * fc))
 
 
 def gravity(robot: Robot, q: Array) -> Array:

@@ -288,3 +288,12 @@ def test_the_rate_bench_runs_its_scenarios_and_prints_its_table(capsys: pytest.C
     assert rate.main(["--robots", "planar3", "--duration", "0.2"]) == 0
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| planar3")]
     assert len(rows) == 11
+
+
+def test_a_torque_applied_beyond_the_effort_limit_moves_back_at_the_rate() -> None:
+    r = robot("panda")
+    shield = js.Shield(r, torque_rate=PANDA_RATE)
+    q, v = r.neutral(), np.zeros(r.nv)
+    applied = np.array(r.effort_limit) + 10.0  # 10 N·m beyond every effort limit
+    out = shield.torque(q, v, np.zeros(r.nv), applied=applied)
+    np.testing.assert_allclose(out, applied - 1.0, rtol=0, atol=1e-12)

@@ -476,8 +476,8 @@ class Shield:
         last = self._last if offset is None else self._last + offset
         lo = np.maximum(self._box[0], last - self._step)
         hi = np.minimum(self._box[1], last + self._step)
-        lo, hi = np.where(lo > hi, hi, lo), np.where(lo > hi, lo, hi)
-        return lo, hi
+        back = last + np.clip(np.clip(last, *self._box) - last, -self._step, self._step)
+        return np.where(lo > hi, back, lo), np.where(lo > hi, back, hi)
 
     def _sent(self, tau: Array, offset: Array | None) -> Array:
         out = tau if offset is None else tau - offset
