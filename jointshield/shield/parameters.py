@@ -32,9 +32,9 @@ Array = NDArray[np.float64]
 __all__ = [
     "ACCELERATION_SAFETY",
     "BAND_MAX_SHARE",
-    "BRAKING_WATCH",
     "BAND_MIN_SHARE",
     "BAND_PERIODS",
+    "BRAKING_WATCH",
     "DAMPING_RATE",
     "GOVERNOR_DECAY",
     "INERTIA_FLOOR",
