@@ -21,6 +21,11 @@ a filtered controller ``(t, q, v) -> tau`` out, with ``last_nominal`` for the si
   keep it feasible when the effort cannot satisfy the barrier.
 - ``arcsin``: the paper's plain arcsin barrier (``Shield(barrier=Arcsin(), govern_velocity=False)``).
 - ``jointshield``: the default :class:`~jointshield.Shield`.
+
+Behind a torque-rate clamp (the ``rate_limited`` scenario) every method runs behind the same
+clamp; only ``jointshield`` is told of it (:meth:`Method.make_rate_filter`: a
+``Shield(torque_rate=R)`` told the torque applied at the start, :class:`ToldShield`), the
+baselines run unchanged.
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ __all__ = [
     "SoftLimitParameters",
     "TaskTimeout",
     "TimedController",
+    "ToldShield",
     "available_methods",
     "has_qpsolvers",
     "soft_limit_parameters",
@@ -117,6 +123,15 @@ class Method(ABC):
     @abstractmethod
     def make_filter(self, robot: Robot, control_dt: float) -> object:
         """A callable ``(q, v, tau_nominal) -> tau`` for ``robot`` at ``control_dt`` [s]."""
+
+    def make_rate_filter(self, robot: Robot, control_dt: float, torque_rate: Array) -> object:
+        """The filter for a plant behind a torque-rate clamp ``torque_rate`` [N·m/s] ``(nv,)``.
+
+        A filter with a ``reset(applied)`` method is told the torque [N·m] the clamp holds at the
+        start of each rollout. Default: :meth:`make_filter`, the method unchanged (it does not
+        know of the clamp).
+        """
+        return self.make_filter(robot, control_dt)
 
 
 class Unshielded(Method):
@@ -305,13 +320,32 @@ class ArcsinBarrier(Method):
         return Shield(robot, barrier=Arcsin(), govern_velocity=False, control_dt=control_dt).torque
 
 
+class ToldShield:
+    """A :class:`~jointshield.Shield` with a ``torque_rate`` as a filter ``(q, v, tau) -> tau``,
+    told the torque the robot applies at the start of a rollout by :meth:`reset`.
+    """
+
+    def __init__(self, shield: Shield) -> None:
+        self.shield = shield
+
+    def reset(self, applied: Array) -> None:
+        """Tell the shield the torque [N·m] ``(nv,)`` applied now (see :meth:`Shield.reset`)."""
+        self.shield.reset(applied=applied)
+
+    def __call__(self, q: Array, v: Array, tau: Array) -> Array:
+        return self.shield.torque(q, v, tau)
+
+
 class JointShield(Method):
-    """The default :class:`~jointshield.Shield`."""
+    """The default :class:`~jointshield.Shield`; behind a torque-rate clamp, one told the rate."""
 
     name = "jointshield"
 
     def make_filter(self, robot: Robot, control_dt: float) -> object:
         return Shield(robot, control_dt=control_dt).torque
+
+    def make_rate_filter(self, robot: Robot, control_dt: float, torque_rate: Array) -> object:
+        return ToldShield(Shield(robot, control_dt=control_dt, torque_rate=torque_rate))
 
 
 #: Every method of the benchmark by name, in report order.

@@ -1,7 +1,30 @@
-"""Metrics of a rollout and of a cell (robot × scenario × method), and the viability grid.
+r"""Metrics of a rollout and of a cell (robot × scenario × method), and the viability grid.
 
 All metrics read a :class:`~jointshield.Trajectory`, the robot and the band mask; none of them
-knows how the torque was produced.
+knows how the torque was produced. Besides the crossings, effort, chatter and transparency of
+:class:`RolloutMetrics`:
+
+Torque rate (:func:`torque_steps`)
+    ``max_torque_step``: the largest change :math:`|\tau_{k,i} - \tau_{k-1,i}|` [N·m] of the
+    command between consecutive control periods, over every joint (the first period against the
+    torque the actuator starts from, where there is one). ``torque_step_ratio``: the largest
+    :math:`|\Delta\tau_{k,i}| / (R_i\,\Delta t)` where a torque-rate limit :math:`R` applies
+    (above 1: faster than the interface allows). ``rate_excess_steps``: the periods whose command
+    changed faster than :math:`R` against the last command that went through the actuator
+    (``Trajectory.meta["rate_excess_steps"]``, counted by :class:`~jointshield.ActuatorState`; a
+    Franka aborts at the first).
+
+Wrong-way motion, the minimal-intervention metric (:func:`wrong_way`, :func:`wrong_band`)
+    ``wrong_way``: the control periods, with every limited joint outside its band, in which a
+    joint's velocity reverses from the direction its nominal torque pushes it to the other
+    while that torque keeps its sign. A reversal is a change of sign between consecutive samples
+    with :math:`|v| >` :data:`REVERSAL_SPEED` (samples slower than that are passed over, so a
+    velocity that crosses zero slowly counts once), and the nominal torque must keep its sign,
+    and every joint stay outside its band, at every sample from the one before the reversal to
+    the one after; a reversal toward the nominal torque is that torque's own work and is not
+    counted. ``wrong_band``: the joints whose nominal torque has pushed toward one limit
+    (kept one sign) from the start and that enter the band of the other limit (being outside it
+    at an earlier sample). A transparent shield scores what the unshielded arm scores.
 """
 
 from __future__ import annotations
@@ -26,9 +49,15 @@ __all__ = [
     "aggregate",
     "brake_controller",
     "rollout_metrics",
+    "torque_steps",
     "viability_grid",
     "viable_by_braking",
+    "wrong_band",
+    "wrong_way",
 ]
+
+#: Speed [rad/s] below which a sample's velocity has no sign for :func:`wrong_way`.
+REVERSAL_SPEED = 1e-3
 
 
 @dataclass(frozen=True)
@@ -51,6 +80,16 @@ class RolloutMetrics:
     transparency:
         Largest ``|tau_i - clip(tau_nom,i)| / effort_i`` over the steps at which every joint is
         outside its band (0 when there are none).
+    max_torque_step:
+        Largest per-period change of the command [N·m] (see the module docstring).
+    torque_step_ratio:
+        Largest per-period change over ``R·dt`` (``nan`` without a torque-rate limit).
+    rate_excess_steps:
+        Periods whose command changed faster than the actuator's rate limit (``-1``: no actuator).
+    wrong_way:
+        Periods of wrong-way motion outside every band (see the module docstring).
+    wrong_band:
+        Joints pushed toward one limit that entered the band of the other.
     """
 
     violated: bool
@@ -59,9 +98,72 @@ class RolloutMetrics:
     peak_effort: float
     chatter: float
     transparency: float
+    max_torque_step: float = 0.0
+    torque_step_ratio: float = math.nan
+    rate_excess_steps: int = -1
+    wrong_way: int = 0
+    wrong_band: int = 0
 
 
-def rollout_metrics(traj: Trajectory, robot: Robot, band: Array) -> RolloutMetrics:
+def torque_steps(
+    tau: Array, control_dt: float, torque_rate: Array | None = None, initial: Array | None = None
+) -> tuple[float, float]:
+    """``(max |Δτ| [N·m], max |Δτ_i| / (R_i dt))`` of the commands ``tau`` ``(N, nv)`` [N·m],
+    one per control period of ``control_dt`` [s]; the first against ``initial`` ``(nv,)`` when
+    given. The ratio is ``nan`` without ``torque_rate`` ``(nv,)`` [N·m/s]; rows with a NaN are
+    left out (a trajectory stopped at a crossing).
+    """
+    rows = tau[np.all(np.isfinite(tau), axis=1)]
+    if initial is not None:
+        rows = np.vstack([np.asarray(initial, dtype=float)[None, :], rows])
+    if rows.shape[0] < 2:
+        return 0.0, (math.nan if torque_rate is None else 0.0)
+    step = np.abs(np.diff(rows, axis=0))
+    ratio = math.nan if torque_rate is None else float((step / (np.asarray(torque_rate) * control_dt)).max())
+    return float(step.max()), ratio
+
+
+def wrong_way(v: Array, nominal: Array, free: NDArray[np.bool_], speed: float = REVERSAL_SPEED) -> int:
+    """The periods of wrong-way motion (module docstring) in velocities ``v`` ``(N, nv)``
+    [rad/s] and nominal torques ``(N, nv)`` [N·m] sampled together, ``free`` ``(N,)`` the
+    samples with every limited joint outside its band; a reversal is counted at the period that
+    ends at its first sample past ``speed`` [rad/s] the other way.
+    """
+    periods: set[int] = set()
+    sign_nom = np.sign(nominal)
+    for i in range(v.shape[1]):
+        moving = np.flatnonzero(np.abs(v[:, i]) > speed)
+        if moving.size < 2:
+            continue
+        s = np.sign(v[moving, i])
+        for f in np.flatnonzero(s[1:] != s[:-1]):
+            a, b = moving[f], moving[f + 1]
+            push = sign_nom[a : b + 1, i]
+            if push[0] == s[f] and np.all(push == push[0]) and free[a : b + 1].all():
+                periods.add(int(b) - 1)
+    return len(periods)
+
+
+def wrong_band(nominal: Array, in_lower: NDArray[np.bool_], in_upper: NDArray[np.bool_]) -> int:
+    """The joints (module docstring) pushed toward one limit that enter the other's band, from
+    the nominal torques ``(N, n)`` [N·m] and the masks ``(N, n)`` of the samples in the lower and
+    the upper band, over the same ``n`` joints.
+    """
+    count = 0
+    for i in range(nominal.shape[1]):
+        s = np.sign(nominal[:, i])
+        if s.size == 0 or s[0] == 0.0:
+            continue
+        pushed = np.cumprod(s == s[0]).astype(bool)
+        other = in_lower[:, i] if s[0] > 0 else in_upper[:, i]
+        was_out = np.concatenate([[False], np.maximum.accumulate(~other)[:-1]])
+        count += bool((other & pushed & was_out).any())
+    return count
+
+
+def rollout_metrics(
+    traj: Trajectory, robot: Robot, band: Array, torque_rate: Array | None = None, initial: Array | None = None
+) -> RolloutMetrics:
     """Compute :class:`RolloutMetrics`.
 
     Parameters
@@ -72,6 +174,10 @@ def rollout_metrics(traj: Trajectory, robot: Robot, band: Array) -> RolloutMetri
         The robot (limits, effort limits).
     band:
         Band width per DoF ``(nv,)`` [rad] (the shield's, used for every method alike).
+    torque_rate:
+        The torque-rate limit ``(nv,)`` [N·m/s] the rollout's actuator had, if any.
+    initial:
+        The torque ``(nv,)`` [N·m] the actuator held at the start, if any.
     """
     lim = robot.limited
     eff = np.asarray(robot.effort_limit, dtype=float)
@@ -93,8 +199,13 @@ def rollout_metrics(traj: Trajectory, robot: Robot, band: Array) -> RolloutMetri
         d = np.abs(np.diff(scaled, axis=0))
         if both.any():
             chatter = float(d[both].max())
-    free = ~inband.any(axis=1)
+    free = np.asarray(~inband.any(axis=1), dtype=bool)
     transparency = float((np.abs(tau - nom)[free] / eff).max()) if free.any() else 0.0
+    step, ratio = torque_steps(tau, float(traj.meta.get("control_dt", 1e-3)), torque_rate, initial)
+    valid = np.all(np.isfinite(traj.tau_nominal[:-1]), axis=1)
+    nominal = traj.tau_nominal[:-1][valid]
+    in_lo, in_up = (qd - robot.lower[lim] < band[lim])[valid], (robot.upper[lim] - qd < band[lim])[valid]
+    excess = traj.meta.get("rate_excess_steps", 0) if traj.meta.get("actuator") is not None else -1
     return RolloutMetrics(
         violated=bool((margin < 0.0).any()),
         depth=depth,
@@ -102,11 +213,19 @@ def rollout_metrics(traj: Trajectory, robot: Robot, band: Array) -> RolloutMetri
         peak_effort=float(np.nanmax(np.abs(scaled))) if tau.size else 0.0,
         chatter=chatter,
         transparency=transparency,
+        max_torque_step=step,
+        torque_step_ratio=ratio,
+        rate_excess_steps=int(excess),
+        wrong_way=wrong_way(traj.v[:-1][valid], nominal, free[valid]),
+        wrong_band=wrong_band(nominal[:, lim], in_lo, in_up),
     )
 
 
 def aggregate(metrics: Sequence[RolloutMetrics]) -> dict[str, float | int]:
-    """Combine the rollouts of one cell: counts, worst depth and margin, largest ratios."""
+    """Combine the rollouts of one cell: counts (summed: violations, rate-excess periods, wrong-way
+    periods and joints), worst depth and margin, largest ratios and torque steps; ``nan`` where no
+    rollout has a value (no actuator, no rate limit).
+    """
     if not metrics:
         return {
             "rollouts": 0,
@@ -116,7 +235,14 @@ def aggregate(metrics: Sequence[RolloutMetrics]) -> dict[str, float | int]:
             "peak_effort": math.nan,
             "chatter": math.nan,
             "transparency": math.nan,
+            "rate_excess_steps": math.nan,
+            "max_torque_step": math.nan,
+            "torque_step_ratio": math.nan,
+            "wrong_way": 0,
+            "wrong_band": 0,
         }
+    excess = [m.rate_excess_steps for m in metrics if m.rate_excess_steps >= 0]
+    ratios = [m.torque_step_ratio for m in metrics if not math.isnan(m.torque_step_ratio)]
     return {
         "rollouts": len(metrics),
         "violations": sum(m.violated for m in metrics),
@@ -125,6 +251,11 @@ def aggregate(metrics: Sequence[RolloutMetrics]) -> dict[str, float | int]:
         "peak_effort": max(m.peak_effort for m in metrics),
         "chatter": max(m.chatter for m in metrics),
         "transparency": max(m.transparency for m in metrics),
+        "rate_excess_steps": sum(excess) if excess else math.nan,
+        "max_torque_step": max(m.max_torque_step for m in metrics),
+        "torque_step_ratio": max(ratios) if ratios else math.nan,
+        "wrong_way": sum(m.wrong_way for m in metrics),
+        "wrong_band": sum(m.wrong_band for m in metrics),
     }
 
 

@@ -74,6 +74,62 @@ def _budget(rows: Sequence[dict[str, str]], meta: dict[str, Any]) -> str:
     return out
 
 
+#: The legend of the wrong-way columns (see :mod:`jointshield.bench.metrics`).
+WRONG_WAY_LEGEND = (
+    "Wrong-way = control periods, with every joint outside its band, in which a joint's velocity turns from the "
+    "way its nominal torque pushes it to the other while that torque keeps its sign; far band = joints whose "
+    "nominal torque kept pushing toward one limit that entered the band of the other (both summed over the "
+    "rollouts; the unshielded column is the arm's own motion)."
+)
+#: The legend of the torque-rate columns.
+RATE_LEGEND = (
+    "Every method runs behind the same clamp (each period's applied torque moves by at most R·dt per joint, from "
+    "g(q0)); only `jointshield` is told R and the torque applied at the start. Rate-excess periods = periods whose "
+    "command changed faster than R against the last torque that went through (a Franka aborts at the first); "
+    "max |Δτ| = largest change of the command between periods over every joint [N·m], and as a share of R·dt."
+)
+
+
+def _total(rows: Sequence[dict[str, str]], col: str) -> str:
+    """The sum of an integer column over ``rows`` ("–" when none has a value)."""
+    vals = [int(float(r[col])) for r in rows if r.get(col, "") != ""]
+    return str(sum(vals)) if vals else "–"
+
+
+def _rate_limited(
+    rows: Sequence[dict[str, str]], methods: Sequence[str], robots: Sequence[str], rates: Sequence[str]
+) -> list[str]:
+    """The section of the ``rate_limited`` scenario (empty when it was not run)."""
+    cell = {(r["robot"], r["method"], r["rate_hz"]): r for r in rows if r["scenario"] == "rate_limited"}
+    if not cell:
+        return []
+    L: list[str] = []
+    for rate in rates:
+        L += [
+            "",
+            f"## Rate-limited actuator at {float(rate):g} Hz",
+            "",
+            RATE_LEGEND,
+            "",
+            "| robot | method | violations | deepest [rad] | rate-excess periods | max abs(Δτ) [N·m] | / (R·dt) "
+            "| wrong-way | far band |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        for rb in robots:
+            for m in methods:
+                r = cell.get((rb, m, rate))
+                if r is None:
+                    continue
+                if r["status"] != "ok":
+                    L.append(f"| {rb} | {m} | {r['status']} | | | | | | |")
+                    continue
+                L.append(
+                    f"| {rb} | {m} | {_viol(r)} | {_f(r['depth_rad'])} | {_total([r], 'rate_excess_steps')} "
+                    f"| {_f(r['max_torque_step'])} | {_f(r['torque_step_ratio'])} | {r['wrong_way']} | {r['wrong_band']} |"
+                )
+    return L
+
+
 def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: Any = None) -> str:
     """Render the report (Markdown)."""
     ok = [r for r in rows if r["scenario"] != "-"]
@@ -137,11 +193,11 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
             "Deepest violation [rad]; smallest margin / range; peak |τ|/effort; chatter = largest per-step "
             "|Δτ|/effort in a band; transparency = largest |τ − clip(τ_nom)|/effort with every joint outside its band; "
             "step cost of the filter [µs] and its ratio to one bare `pin.aba` (timed in the worker processes); "
-            "viability coverage = held / viable states.",
+            "viability coverage = held / viable states. " + WRONG_WAY_LEGEND,
             "",
             "| robot | method | violations | deepest [rad] | min margin | peak effort | chatter | transparency "
-            "| step [µs] | / aba | coverage |",
-            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| wrong-way | far band | step [µs] | / aba | coverage |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for rb in robots:
             for m in methods:
@@ -168,8 +224,10 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
                 vtxt = f"**{viol}/{n}**" if viol else f"0/{n}"
                 L.append(
                     f"| {rb} | {m} | {vtxt} | {mx('depth_rad')} | {mx('min_norm_margin', fn=min)} | {mx('peak_effort')} "
-                    f"| {mx('chatter')} | {mx('transparency')} | {step:.1f} | {step / aba:.1f} | {cov} |"
+                    f"| {mx('chatter')} | {mx('transparency')} | {_total(sc, 'wrong_way')} | {_total(sc, 'wrong_band')} "
+                    f"| {step:.1f} | {step / aba:.1f} | {cov} |"
                 )
+    L += _rate_limited(ok, methods, robots, rates)
     failing = [
         r for r in ok if r["method"] == "jointshield" and r["status"] == "ok" and r["violations"] not in ("", "0")
     ]

@@ -85,6 +85,11 @@ COLUMNS = (
     "peak_effort",
     "chatter",
     "transparency",
+    "rate_excess_steps",
+    "max_torque_step",
+    "torque_step_ratio",
+    "wrong_way",
+    "wrong_band",
     "step_us",
     "aba_us",
     "step_ratio",
@@ -170,13 +175,21 @@ def _aba_us(robot: Robot, states: Sequence[tuple[np.ndarray, np.ndarray, np.ndar
     return (perf_counter() - t0) / max(1, len(states)) * 1e6
 
 
-#: Filters as built, never called, by ``(id(robot), method, control_dt)``, with their robot (so the id stays
-#: its own); see :func:`make_filter`.
-_PROTOTYPES: dict[tuple[int, str, float], tuple[Robot, object]] = {}
+#: Filters as built, never called, by ``(id(robot), method, control_dt, torque_rate)``, with their robot (so
+#: the id stays its own); see :func:`make_filter`.
+_PROTOTYPES: dict[tuple[int, str, float, tuple[float, ...] | None], tuple[Robot, object]] = {}
 
 
-def make_filter(robot: Robot, method: str, control_dt: float) -> object:
-    """A fresh filter of ``method``: a deep copy of one built once per robot, method and rate.
+def _build(robot: Robot, method: str, control_dt: float, torque_rate: np.ndarray | None) -> object:
+    if torque_rate is None:
+        return METHODS[method].make_filter(robot, control_dt)
+    return METHODS[method].make_rate_filter(robot, control_dt, torque_rate)
+
+
+def make_filter(robot: Robot, method: str, control_dt: float, torque_rate: np.ndarray | None = None) -> object:
+    """A fresh filter of ``method``: a deep copy of one built once per robot, method, rate and
+    torque-rate limit (``torque_rate`` [N·m/s] ``(nv,)``: the filter for a plant behind that
+    clamp, :meth:`~jointshield.bench.baselines.Method.make_rate_filter`).
 
     Building a shield or the CBF-QP filter samples 256 configurations (about 15 ms on a 2-core
     Xeon); over the up to 120 rollouts of a task (the viability grid) that was about a quarter of
@@ -184,19 +197,36 @@ def make_filter(robot: Robot, method: str, control_dt: float) -> object:
     filter in the same state, so the rollouts do not change (``tests/test_bench.py`` checks this
     bit for bit). Falls back to building when a filter cannot be copied.
     """
-    key = (id(robot), method, float(control_dt))
+    rate = None if torque_rate is None else tuple(float(x) for x in np.asarray(torque_rate, dtype=float))
+    key = (id(robot), method, float(control_dt), rate)
     if key not in _PROTOTYPES:
-        _PROTOTYPES[key] = (robot, METHODS[method].make_filter(robot, control_dt))
+        _PROTOTYPES[key] = (robot, _build(robot, method, control_dt, torque_rate))
     try:
         return copy.deepcopy(_PROTOTYPES[key][1])
     except Exception:  # noqa: BLE001 - not copyable: build it
-        return METHODS[method].make_filter(robot, control_dt)
+        return _build(robot, method, control_dt, torque_rate)
+
+
+def _controller(robot: Robot, method: str, rollout: Rollout, control_dt: float, deadline: float) -> TimedController:
+    """The method on the rollout's nominal; behind an actuator, its filter is the one for that
+    clamp, told the torque the actuator starts from when it takes it (``reset``).
+    """
+    if rollout.actuator is None:
+        return TimedController(rollout.nominal, make_filter(robot, method, control_dt), deadline)
+    filt = make_filter(robot, method, control_dt, rollout.actuator.rate(robot.nv))
+    reset = getattr(filt, "reset", None)
+    if callable(reset):
+        reset(rollout.actuator_initial)
+    return TimedController(rollout.nominal, filt, deadline)
 
 
 def run_method(
     robot: Robot, method: str, rollout: Rollout, control_dt: float, deadline: float = math.inf
 ) -> tuple[Any, TimedController]:
-    ctrl = TimedController(rollout.nominal, make_filter(robot, method, control_dt), deadline)
+    """Run ``method`` on ``rollout`` at ``control_dt`` [s]; returns the trajectory and the
+    controller (its timing). A run whose plant diverges is run again, stopped at the crossing.
+    """
+    ctrl = _controller(robot, method, rollout, control_dt, deadline)
     kwargs = dict(
         plant=rollout.plant,
         q_noise=rollout.q_noise,
@@ -204,11 +234,13 @@ def run_method(
         delay=rollout.delay,
         seed=rollout.seed,
         label=f"{method}/{rollout.label}",
+        actuator=rollout.actuator,
+        actuator_initial=rollout.actuator_initial,
     )
     try:
         traj = simulate(robot, ctrl, rollout.q0, rollout.v0, rollout.duration, control_dt, **kwargs)  # type: ignore[arg-type]
     except InvalidInputError:  # the plant diverged (unfiltered runs far past a limit): stop at the crossing
-        ctrl = TimedController(rollout.nominal, make_filter(robot, method, control_dt), deadline)
+        ctrl = _controller(robot, method, rollout, control_dt, deadline)
         traj = simulate(
             robot,
             ctrl,
@@ -249,7 +281,8 @@ def _measure(
     try:
         for r in rollouts:
             traj, ctrl = run_method(robot, method, r, dt, deadline)
-            results.append(rollout_metrics(traj, robot, band))
+            rate = None if r.actuator is None else r.actuator.rate(robot.nv)
+            results.append(rollout_metrics(traj, robot, band, torque_rate=rate, initial=r.actuator_initial))
             seconds += ctrl.seconds
             calls += ctrl.calls
             last = traj
@@ -285,10 +318,12 @@ def run_task(task: Task) -> list[dict[str, str]]:
     end = perf_counter() + task.timeout
     robot = _robot(task.spec)
     dt = 1.0 / task.rate_hz
-    band = Shield(robot, control_dt=dt).parameters.band
     if task.scenario == VIABILITY:
-        return _run_viability(task, robot, dt, band, end)
-    rollouts = get_scenario(task.scenario).rollouts(robot, quick=task.quick)
+        return _run_viability(task, robot, dt, Shield(robot, control_dt=dt).parameters.band, end)
+    scenario = get_scenario(task.scenario)
+    # the band of the benchmark's shield in this scenario (told the clamp's rate, if any), for every method
+    band = Shield(robot, control_dt=dt, torque_rate=scenario.torque_rate(robot)).parameters.band
+    rollouts = scenario.rollouts(robot, quick=task.quick)
     rows = []
     for method, deadline in zip(task.methods, _deadlines(end, len(task.methods)), strict=True):
         m = _measure(robot, method, rollouts, dt, band, deadline)

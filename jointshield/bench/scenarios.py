@@ -3,7 +3,8 @@ faults, seed) that every method of the benchmark is run on.
 
 A scenario is a small subclass of :class:`Scenario`; :data:`SCENARIOS` maps names to instances.
 All rollouts run on the zero-order-hold loop of :func:`jointshield.simulate` with the plant
-clipped to its effort limits.
+clipped to its effort limits; those of :class:`RateLimited` also behind a torque-rate clamp
+(:class:`~jointshield.Actuator`, rate :func:`torque_rate_for`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..actuator import FRANKA_TORQUE_RATE, Actuator, gravity
 from ..controllers import BangBang, ComputedTorque, GravityCompensation, JointPD, ZeroTorque
 from ..errors import ConfigurationError
 from ..inertia import scale_inertias
@@ -30,6 +32,7 @@ __all__ = [
     "FreeFall",
     "PDPastLimits",
     "PerturbedPlant",
+    "RateLimited",
     "Rollout",
     "SCENARIOS",
     "Scenario",
@@ -39,6 +42,7 @@ __all__ = [
     "get_scenario",
     "perturbed_plant",
     "rollout_seed",
+    "torque_rate_for",
 ]
 
 #: Share of each range by which the PD and sinusoid targets pass the limits.
@@ -50,6 +54,25 @@ Q_NOISE = 1e-3
 V_NOISE = 1e-2
 #: Longest rollout of the quick suite [s].
 QUICK_DURATION = 0.6
+#: Published torque-rate limits [N·m/s] of the arms whose interface has one, by robot name:
+#: libfranka's ``kMaxTorqueRate`` on the panda.
+PUBLISHED_TORQUE_RATES = {"panda": FRANKA_TORQUE_RATE}
+#: The torque-rate limit of the other arms, in effort limits per second: full effort from zero
+#: in 0.2 s.
+EFFORTS_PER_SECOND = 5.0
+
+
+def torque_rate_for(robot: Robot) -> Array:
+    """The torque-rate limit :math:`R` [N·m/s] per DoF ``(nv,)`` of the ``rate_limited`` scenario.
+
+    The arm's published limit where there is one (:data:`PUBLISHED_TORQUE_RATES`: 1000 N·m/s on
+    the panda, libfranka's ``kMaxTorqueRate``), else :data:`EFFORTS_PER_SECOND` times each
+    joint's effort limit per second (full effort in 0.2 s), at least 1 N·m/s (a joint without an
+    effort limit).
+    """
+    if robot.name in PUBLISHED_TORQUE_RATES:
+        return np.full(robot.nv, PUBLISHED_TORQUE_RATES[robot.name])
+    return np.maximum(EFFORTS_PER_SECOND * np.asarray(robot.effort_limit, dtype=float), 1.0)
 
 
 def rollout_seed(*parts: object) -> int:
@@ -110,6 +133,13 @@ class Rollout:
         Measurement noise [rad], [rad/s].
     delay:
         Control periods of delay.
+    extra:
+        Free-form numbers about the rollout.
+    actuator:
+        The robot's torque interface (a rate clamp), or ``None`` for none.
+    actuator_initial:
+        The torque [N·m] ``(nv,)`` the interface holds at the start (the simulator's
+        ``actuator_initial``, told to the methods that take it); ``None`` with no ``actuator``.
     """
 
     label: str
@@ -123,6 +153,8 @@ class Rollout:
     v_noise: float = 0.0
     delay: int = 0
     extra: dict[str, float] = field(default_factory=dict)
+    actuator: Actuator | None = None
+    actuator_initial: Array | None = None
 
 
 class Scenario(ABC):
@@ -150,6 +182,10 @@ class Scenario(ABC):
     @abstractmethod
     def rollouts(self, robot: Robot, quick: bool = False) -> list[Rollout]:
         """The rollouts of this scenario on ``robot`` (fewer and shorter when ``quick``)."""
+
+    def torque_rate(self, robot: Robot) -> Array | None:
+        """The torque-rate limit [N·m/s] ``(nv,)`` the rollouts' actuator clamps at, or ``None``."""
+        return None
 
     def seed_for(self, robot: Robot, label: str) -> int:
         return rollout_seed(robot.name, self.name, label)
@@ -340,6 +376,48 @@ class Delay(Scenario):
         return _pd_rollouts(self, robot, quick, delay=1)
 
 
+class RateLimited(Scenario):
+    r"""The plant behind a torque-rate clamp :math:`R` (:func:`torque_rate_for`: 1000 N·m/s on the
+    panda, 5 effort limits per second elsewhere) for every method: each period's command moves
+    the applied torque by at most :math:`R\,\Delta t` per joint, from :math:`g(q_0)` (the arm
+    held against gravity). The rollouts: the PD past the upper and the lower limits
+    (:class:`PDPastLimits`), bang-bang + and − (:class:`BangBangEffort`), and a velocity-limit
+    start: every limited joint 10 % of its range from a limit (lower, upper, lower, … in turn)
+    moving toward it at its velocity limit, the nominal compensating gravity (all joints at once,
+    unlike :class:`VelocityLimitStart`).
+
+    The shield of the benchmark is told the rate and the torque applied at the start
+    (``Shield(torque_rate=R)``, ``reset(applied=g(q0))``); the baselines run unchanged.
+    """
+
+    name = "rate_limited"
+    description = (
+        "PD past the limits, bang-bang and a velocity-limit start behind a torque-rate clamp "
+        "(1000 N·m/s on panda, 5 × effort per second elsewhere)"
+    )
+
+    def torque_rate(self, robot: Robot) -> Array:
+        return torque_rate_for(robot)
+
+    def rollouts(self, robot: Robot, quick: bool = False) -> list[Rollout]:
+        dur = self.duration_for(quick)
+        q0, v0 = robot.neutral(), np.zeros(robot.nv)
+        out = _pd_rollouts(self, robot, quick)
+        out += [Rollout(f"sign{s:+d}", BangBang(robot, s), q0, v0, dur, self.seed_for(robot, str(s))) for s in (1, -1)]
+        lim = np.flatnonzero(robot.limited)
+        vmax = robot.speed_limit(1.0)
+        up = np.arange(lim.size) % 2 == 1
+        span = robot.upper[lim] - robot.lower[lim]
+        qs, vs = robot.neutral(), np.zeros(robot.nv)
+        qs[robot.q_index[lim]] = np.where(up, robot.upper[lim] - 0.1 * span, robot.lower[lim] + 0.1 * span)
+        vs[lim] = np.where(up, vmax[lim], -vmax[lim])
+        out.append(Rollout("vmax_start", GravityCompensation(robot), qs, vs, dur, self.seed_for(robot, "vmax_start")))
+        actuator = Actuator(torque_rate=self.torque_rate(robot))
+        for r in out:
+            r.actuator, r.actuator_initial = actuator, gravity(robot, r.q0)
+        return out
+
+
 #: The scenarios of the benchmark by name (viability coverage is a separate grid, see :mod:`.metrics`).
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
@@ -352,6 +430,7 @@ SCENARIOS: dict[str, Scenario] = {
         PerturbedPlant(),
         SensorNoise(),
         Delay(),
+        RateLimited(),
     )
 }
 
