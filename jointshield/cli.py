@@ -342,6 +342,13 @@ def soak_parser() -> argparse.ArgumentParser:
         default="told",
         help="told: latency, inertia_error and margin; default: Shield(robot)",
     )
+    parser.add_argument(
+        "--rate-limited",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="share of the rollouts that draw the rate-limited actuator (default 0: none); replay with the same P",
+    )
     parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
     parser.add_argument(
         "--list", action="store_true", help="print every violating or non-finite rollout, and every start excursion"

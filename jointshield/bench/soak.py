@@ -1,4 +1,4 @@
-"""Soak test: randomised adversarial rollouts of the shield per arm.
+r"""Soak test: randomised adversarial rollouts of the shield per arm.
 
 Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 10000 --jobs N --seed S``;
 replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it, with the same
@@ -31,6 +31,21 @@ to 10 % of effort on every joint, not scaled, and added to the command, so the p
 with a saturated torque: a steady push against a joint held at full effort), to find where the
 guarantee ends.
 
+The rate-limited actuator (``--rate-limited P``, default 0: never) is one more fault, drawn
+for a share ``P`` of the rollouts from a stream of the seed of its own, so the other draws, and
+every rollout that does not draw it, are as without it: the plant behind a clamp of each
+period's applied torque to :math:`R\,\Delta t` per joint (:class:`~jointshield.Actuator`,
+:math:`R` from :func:`~jointshield.bench.scenarios.torque_rate_for`: 1000 N·m/s on the panda,
+5 effort limits per second elsewhere), starting from the model's :math:`g(q_0)`, in half of
+those rollouts after libfranka's 100 Hz low-pass filter (:data:`RATE_CUTOFF`). The told shield
+is then also told the rate (``torque_rate=R``) and the torque applied at the start
+(``reset(applied=g(q0))``), and the start's speeds toward a limit are bounded by the distance the
+rate-limited brake needs (:func:`~jointshield.shield.braking.stopping_distance`); ``--shield
+default`` is not told. In ``wide``, the disturbance on the command goes through the clamp with
+it. The result records the periods the actuator counted as too fast (``rate_excess_steps``)
+and the largest change of the shield's own torque over :math:`R\,\Delta t`
+(``torque_step_ratio``).
+
 A rollout *violates* when a limited joint is outside its URDF limits after every joint has been
 inside the range the shield holds (at least half its ``margin`` inside the URDF limits), or when
 that never happens. A rollout whose start has a joint outside that range runs at least
@@ -51,13 +66,16 @@ from functools import cache
 
 import numpy as np
 
+from ..actuator import Actuator, gravity
 from ..controllers import BangBang, GravityCompensation, JointPD
 from ..errors import ConfigurationError, JointShieldError
 from ..inertia import inverse_mass_matrix, scale_inertias
 from ..robot import Robot
 from ..shield import Shield
+from ..shield.braking import stopping_distance
 from ..shield.parameters import MARGIN_SHARE
 from ..simulation import simulate
+from .scenarios import torque_rate_for
 
 __all__ = [
     "Rollout",
@@ -83,6 +101,10 @@ INERTIA_ERROR = 0.2
 TOLD_MARGIN = 0.02
 #: How long [s] a rollout that starts outside the held range runs past :func:`return_time`.
 HELD_TIME = 0.3
+#: Cut-off [Hz] of the actuator's low-pass filter when one is drawn (libfranka's default).
+RATE_CUTOFF = 100.0
+#: Share of the rate-limited rollouts whose actuator also filters the command.
+RATE_FILTER_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -105,11 +127,13 @@ class Rollout:
     delay: int
     mass_scale: float
     disturbance: float
+    rate_limited: bool = False
+    cutoff: float | None = None
 
 
 @dataclass(frozen=True)
 class RolloutResult:
-    """Outcome of one rollout.
+    r"""Outcome of one rollout.
 
     Attributes
     ----------
@@ -127,6 +151,12 @@ class RolloutResult:
     start_excursion:
         Before that time, the deepest excursion past a URDF limit of a joint that started inside
         its URDF limits [rad] (0 when none).
+    rate_excess_steps:
+        With the rate-limited actuator, the periods whose command changed faster than its rate
+        against the last command that went through (0 without it).
+    torque_step_ratio:
+        With the rate-limited actuator, the largest change of the shield's torque between periods
+        (the first against the torque applied at the start) over :math:`R\,\Delta t` (0 without it).
     """
 
     rollout: Rollout
@@ -136,6 +166,8 @@ class RolloutResult:
     finite: bool
     error: str = ""
     start_excursion: float = 0.0
+    rate_excess_steps: int = 0
+    torque_step_ratio: float = 0.0
 
 
 def scaled_plant(robot: Robot, scale: float) -> Robot:
@@ -149,12 +181,19 @@ def _robot(name: str) -> Robot:
 
 
 @cache
-def cached_shield(name: str, control_dt: float, latency: int, kind: str) -> Shield:
+def cached_shield(name: str, control_dt: float, latency: int, kind: str, rate_limited: bool = False) -> Shield:
+    """The shield of a rollout, built once per robot, period, latency, kind and actuator: the
+    told one is told the latency, the inertia error and, behind the rate-limited actuator, its
+    rate (:func:`~jointshield.bench.scenarios.torque_rate_for`); the default one nothing.
+    """
     if kind == "default":
         return Shield(_robot(name), control_dt=control_dt)
     r = _robot(name)
     margin = np.minimum(TOLD_MARGIN, 2.0 * MARGIN_SHARE * (r.upper - r.lower))
-    return Shield(r, control_dt=control_dt, latency=latency, inertia_error=INERTIA_ERROR, margin=margin)
+    rate = torque_rate_for(r) if rate_limited else None
+    return Shield(
+        r, control_dt=control_dt, latency=latency, inertia_error=INERTIA_ERROR, margin=margin, torque_rate=rate
+    )
 
 
 @cache
@@ -162,14 +201,21 @@ def _plant(name: str, scale: float) -> Robot:
     return scaled_plant(_robot(name), scale)
 
 
-def draw_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: str = "told") -> Rollout:
+def draw_rollout(
+    robot: str, seed: int, faults: str = "envelope", shield_kind: str = "told", rate_limited: float = 0.0
+) -> Rollout:
     """Draw the settings of rollout ``seed`` on ``robot`` under the fault profile ``faults``, for
-    the shield ``shield_kind`` (one of :data:`SHIELD_KINDS`).
+    the shield ``shield_kind`` (one of :data:`SHIELD_KINDS`), with the rate-limited actuator
+    drawn with probability ``rate_limited`` (from its own stream of the seed: the other draws do
+    not depend on it).
     """
+    if not 0.0 <= rate_limited <= 1.0:
+        raise ConfigurationError(f"rate_limited must be a probability in [0, 1]; got {rate_limited!r}")
     if faults not in FAULT_PROFILES:
         raise ConfigurationError(f"unknown fault profile {faults!r}; choose from {list(FAULT_PROFILES)}")
     if shield_kind not in SHIELD_KINDS:
         raise ConfigurationError(f"unknown shield {shield_kind!r}; choose from {list(SHIELD_KINDS)}")
+    limited, cutoff = _draw_actuator(seed, rate_limited)
     rng = np.random.default_rng(seed)
     r = _robot(robot)
     n = int(r.limited.sum())
@@ -191,7 +237,39 @@ def draw_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: s
         delay=int(rng.random() < 0.2 and (faults == "wide" or control_dt == 1e-3)),
         mass_scale=float(rng.choice([1.0 - INERTIA_ERROR, 1.0, 1.0 + INERTIA_ERROR], p=[0.15, 0.7, 0.15])),
         disturbance=float(rng.uniform(0.0, 0.1)) if rng.random() < 0.2 else 0.0,
+        rate_limited=limited,
+        cutoff=cutoff,
     )
+
+
+def _draw_actuator(seed: int, share: float) -> tuple[bool, float | None]:
+    """``(rate_limited, cutoff)``: the rate-limited actuator fault of rollout ``seed``, drawn with
+    probability ``share``, and its filter's cut-off [Hz] (``None``: no filter).
+    """
+    u = np.random.default_rng([seed, 2]).random(2)
+    if not u[0] < share:
+        return False, None
+    return True, RATE_CUTOFF if u[1] < RATE_FILTER_SHARE else None
+
+
+def stoppable_speed(d: float, a_brake: float, jerk: float, vmax: float) -> float:
+    """The largest speed [rad/s], at most ``vmax``, from which the rate-limited brake
+    (deceleration ``a_brake`` [rad/s²], jerk ``jerk`` [rad/s³]) stops a joint at rest in
+    acceleration within ``d`` [rad] (:func:`~jointshield.shield.braking.stopping_distance`, by
+    bisection to 1e-9 of ``vmax``).
+    """
+    lo, hi = 0.0, float(vmax)
+    if d <= 0.0:
+        return 0.0
+    if stopping_distance(np.array(hi), np.array(0.0), np.array(a_brake), np.array(jerk))[0] <= d:
+        return hi
+    while hi - lo > 1e-9 * vmax:
+        mid = 0.5 * (lo + hi)
+        if stopping_distance(np.array(mid), np.array(0.0), np.array(a_brake), np.array(jerk))[0] <= d:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -205,7 +283,6 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
     vmax = r.speed_limit(1.0)
     v = rng.uniform(-1.0, 1.0, r.nv) * vmax
     band = shield.parameters.band
-    brake = shield.parameters.brake_acceleration
     for k, i in enumerate(np.flatnonzero(r.limited)):
         lo, up = r.lower[i], r.upper[i]
         upper = rng.random() < 0.5
@@ -215,8 +292,7 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
             x = q[r.q_index[i]]
             sign = 1.0 if x > 0.5 * (lo + up) else -1.0
             d = up - x if sign > 0 else x - lo
-            toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d), 0.5 * d / lag)
-            v[i] = sign * rng.uniform(-vmax[i], toward_max)
+            v[i] = sign * rng.uniform(-vmax[i], _toward_max(shield, ro, int(i), d, lag))
             continue
         if mode == "near":
             d = band[i] * rng.uniform(0.0, 1.0) ** 2  # biased toward a hair from the limit
@@ -227,9 +303,23 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
         else:
             q[r.q_index[i]] = up + rng.uniform(0.0, 0.05) if upper else lo - rng.uniform(0.0, 0.05)
             continue
-        toward_max = min(vmax[i], 0.5 * math.sqrt(2.0 * brake[i] * d), 0.5 * d / lag)
-        v[i] = sign * rng.uniform(-vmax[i], toward_max)
+        v[i] = sign * rng.uniform(-vmax[i], _toward_max(shield, ro, int(i), d, lag))
     return q, v
+
+
+def _toward_max(shield: Shield, ro: Rollout, i: int, d: float, lag: float) -> float:
+    """The largest start speed [rad/s] of DoF ``i`` toward a limit ``d`` [rad] away: half the
+    speed full braking stops in ``d`` (behind the rate-limited actuator, the rate-limited brake's
+    of a shield told the rate), half the speed that covers ``d`` in ``lag`` [s], and ``v_max``.
+    """
+    vmax = float(shield.robot.speed_limit(1.0)[i])
+    brake = float(shield.parameters.brake_acceleration[i])
+    jerk = float(shield.parameters.braking_jerk[i])  # inf for a shield not told of a rate limit
+    if ro.rate_limited and math.isfinite(jerk):
+        stop = stoppable_speed(d, brake, jerk, 2.0 * vmax)
+    else:
+        stop = math.sqrt(2.0 * brake * d)
+    return min(vmax, 0.5 * stop, 0.5 * d / lag)
 
 
 def return_time(shield: Shield, q: np.ndarray, v: np.ndarray) -> float:
@@ -273,11 +363,16 @@ def crossings(margin: np.ndarray, held: np.ndarray) -> tuple[float, float]:
     return depth, excursion
 
 
-def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: str = "told") -> RolloutResult:
-    """Run rollout ``seed`` on ``robot`` (deterministic: the same seed replays the same run)."""
-    ro = draw_rollout(robot, seed, faults, shield_kind)
+def run_rollout(
+    robot: str, seed: int, faults: str = "envelope", shield_kind: str = "told", rate_limited: float = 0.0
+) -> RolloutResult:
+    """Run rollout ``seed`` on ``robot`` (deterministic: the same seed, with the same
+    ``faults``, ``shield_kind`` and share ``rate_limited`` of rate-limited actuators, replays the
+    same run).
+    """
+    ro = draw_rollout(robot, seed, faults, shield_kind, rate_limited)
     r = _robot(robot)
-    shield = cached_shield(robot, ro.control_dt, ro.delay, ro.shield)
+    shield = cached_shield(robot, ro.control_dt, ro.delay, ro.shield, ro.rate_limited and ro.shield == "told")
     rng = np.random.default_rng([seed, 1])
     q0, v0 = _start(r, shield, ro, rng)
     # a start outside the held range runs until the shield can have brought it back, and then some
@@ -331,10 +426,12 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: st
         return tau
 
     external = disturbance if ro.faults == "envelope" and ro.disturbance > 0.0 else None
+    actuator, held = _actuator(r, ro, q0)
+    shielded.reset(applied=held if shield.torque_rate is not None else None)
     try:
         traj = simulate(r, controller, q0, v0, duration=ro.duration, control_dt=ro.control_dt, plant=plant,
                         q_noise=ro.q_noise, v_noise=ro.v_noise, delay=ro.delay, seed=seed,
-                        external=external)  # fmt: skip
+                        external=external, actuator=actuator, actuator_initial=held)  # fmt: skip
     except (JointShieldError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         return RolloutResult(ro, math.nan, math.nan, math.nan, False, f"{type(exc).__name__}: {exc}")
     taus = np.array(outputs)
@@ -350,10 +447,31 @@ def run_rollout(robot: str, seed: int, faults: str = "envelope", shield_kind: st
         peak_speed_ratio=float(speed.max()) if speed.size else 0.0,
         finite=finite,
         start_excursion=excursion,
+        rate_excess_steps=int(traj.meta["rate_excess_steps"]),
+        torque_step_ratio=_step_ratio(taus, held, actuator, ro.control_dt) if finite else math.inf,
     )
 
 
-def _job(args: tuple[str, int, str, str]) -> RolloutResult:
+def _actuator(r: Robot, ro: Rollout, q0: np.ndarray) -> tuple[Actuator | None, np.ndarray | None]:
+    """The rollout's actuator and the torque [N·m] it holds at the start (the model's
+    :math:`g(q_0)`), or ``(None, None)`` without the rate-limited actuator.
+    """
+    if not ro.rate_limited:
+        return None, None
+    return Actuator(torque_rate=torque_rate_for(r), cutoff=ro.cutoff), gravity(r, q0)
+
+
+def _step_ratio(taus: np.ndarray, held: np.ndarray | None, actuator: Actuator | None, dt: float) -> float:
+    """The largest change of the shield's torques ``taus`` ``(N, nv)`` [N·m] between periods,
+    the first against ``held``, over the actuator's ``R·dt`` (0 without an actuator).
+    """
+    if actuator is None or held is None or not len(taus):
+        return 0.0
+    steps = np.abs(np.diff(np.vstack([held[None, :], taus]), axis=0))
+    return float(np.max(steps / (actuator.rate(taus.shape[1]) * dt)))
+
+
+def _job(args: tuple[str, int, str, str, float]) -> RolloutResult:
     return run_rollout(*args)
 
 
@@ -361,8 +479,9 @@ def summarise(results: Sequence[RolloutResult]) -> str:
     """One Markdown table row per robot: counts and worst cases."""
     lines = [
         "| robot | rollouts | violations | never returned | non-finite/errors | worst depth [rad] (seed) |"
-        " start excursions | deepest [rad] (seed) | peak abs(τ)/effort (seed) | peak abs(v)/vmax (seed) |",
-        "|---|---:|---:|---:|---:|---|---:|---|---|---|",
+        " start excursions | deepest [rad] (seed) | peak abs(τ)/effort (seed) | peak abs(v)/vmax (seed) |"
+        " rate-limited | with rate excess | max abs(Δτ)/(R·dt) (seed) |",
+        "|---|---:|---:|---:|---:|---|---:|---|---|---|---:|---:|---|",
     ]
     for name in dict.fromkeys(r.rollout.robot for r in results):
         rs = [r for r in results if r.rollout.robot == name]
@@ -375,6 +494,8 @@ def summarise(results: Sequence[RolloutResult]) -> str:
         wd = max(ok, key=lambda r: r.violation_depth, default=None)
         we = max(ok, key=lambda r: r.peak_effort_ratio, default=None)
         wv = max(ok, key=lambda r: r.peak_speed_ratio, default=None)
+        rated = [r for r in ok if r.rollout.rate_limited]
+        wr = max(rated, key=lambda r: r.torque_step_ratio, default=None)
 
         def cell(r: RolloutResult | None, x: float) -> str:
             return "-" if r is None else f"{x:.3g} ({r.rollout.seed})"
@@ -383,7 +504,8 @@ def summarise(results: Sequence[RolloutResult]) -> str:
             f"| {name} | {len(rs)} | {len(viol)} | {len(never)} | {len(bad)} | "
             f"{cell(wd, wd.violation_depth if wd else 0.0)} | {len(exc)} | "
             f"{cell(wx, wx.start_excursion if wx else 0.0)} | {cell(we, we.peak_effort_ratio if we else 0.0)} | "
-            f"{cell(wv, wv.peak_speed_ratio if wv else 0.0)} |"
+            f"{cell(wv, wv.peak_speed_ratio if wv else 0.0)} | {len(rated)} | "
+            f"{sum(r.rate_excess_steps > 0 for r in rated)} | {cell(wr, wr.torque_step_ratio if wr else 0.0)} |"
         )
     return "\n".join(lines)
 
@@ -397,10 +519,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise ConfigurationError(f"--rollouts and --jobs must be >= 1; got {args.rollouts}, {args.jobs}")
     if args.replay is not None:
         for name in args.robots:
-            res = run_rollout(name, args.replay, args.faults, args.shield)
+            res = run_rollout(name, args.replay, args.faults, args.shield, args.rate_limited)
             print(asdict(res))
         return 0
-    tasks = [(name, args.seed + i, args.faults, args.shield) for name in args.robots for i in range(args.rollouts)]
+    tasks = [
+        (name, args.seed + i, args.faults, args.shield, args.rate_limited)
+        for name in args.robots
+        for i in range(args.rollouts)
+    ]
     if args.jobs == 1:
         results = [_job(t) for t in tasks]
     else:
