@@ -451,8 +451,9 @@ class Suite:
 
         Budget of the default suite (15 minutes on 2 cores): with example-robot-data 6 it has 17
         robots that load and have limited joints (so100 does not load, double_pendulum has no
-        limits; both get a row), so 17 × 9 × 2 = 306 tasks. Measured one at a time on a 2-core
-        Xeon they take 0.2 to 14 s; the last full run took 1254 s of compute with the shield's
+        limits; both get a row), so 17 × 10 × 2 = 340 tasks. Measured one at a time on a 2-core
+        Xeon they took 0.2 to 14 s; the last full run, before the ``rate_limited`` scenario (5
+        rollouts a task, about 5 s on the panda), took 1254 s of compute with the shield's
         filter, so about 11 minutes with two workers.
         Where the time goes: the plant is integrated in 0.1 ms substeps whatever the control
         rate, so a 250 Hz task costs about 60 % of a 1 kHz one; the viability grid (about 20 %)
