@@ -35,7 +35,7 @@ from .validation import flag, real_array, real_number
 
 Array = NDArray[np.float64]
 
-__all__ = ["Actuator", "ActuatorState", "FRANKA_TORQUE_RATE", "low_pass_gain"]
+__all__ = ["Actuator", "ActuatorState", "FRANKA_TORQUE_RATE", "gravity", "low_pass_gain"]
 
 #: libfranka's torque-rate limit ``kMaxTorqueRate`` [N·m/s] (1 N·m per 1 ms period).
 FRANKA_TORQUE_RATE = 1000.0

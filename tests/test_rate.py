@@ -273,14 +273,14 @@ def test_the_limits_hold_behind_a_rate_clamp_where_the_unshielded_arm_crosses(na
 
 @pytest.mark.bench
 def test_the_rate_bench_runs_its_scenarios_and_prints_its_table(capsys: pytest.CaptureFixture[str]) -> None:
-    from jointshield.bench import rate
+    from jointshield.bench import rate, scenarios
 
     r = robot("panda")
     assert sorted(rate.rate_scenarios(r)) == sorted(
         ["pd100+", "pd100-", "pd400+", "pd400-", "bang+", "bang-", "vmax", "sine", "mass0.8", "mass1.2", "delay1"]
     )
-    np.testing.assert_array_equal(rate.rate_of(r), r.torque_rate)
-    np.testing.assert_array_equal(rate.rate_of(robot("ur5")), 5.0 * robot("ur5").effort_limit)
+    np.testing.assert_array_equal(scenarios.torque_rate_for(r), r.torque_rate)
+    np.testing.assert_array_equal(scenarios.torque_rate_for(robot("ur5")), 5.0 * robot("ur5").effort_limit)
     held = rate.run_scenario(r, "bang+", duration=1.0)
     bare = rate.run_scenario(r, "bang+", duration=1.0, shielded=False)
     assert held.depth == 0.0 and held.excess_steps == 0

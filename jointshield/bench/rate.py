@@ -2,7 +2,8 @@
 
 Run ``python -m jointshield.bench.rate [--robots panda ur5 …] [--cutoff 100]``. Each arm runs at
 1 kHz behind :class:`~jointshield.Actuator` clamping every joint's torque change at its rate
-(the profile's, e.g. panda's 1000 N·m/s, else 5 × effort per second), the shield told that rate
+(:func:`~jointshield.bench.scenarios.torque_rate_for`: the profile's, e.g. panda's 1000 N·m/s,
+else 5 × effort per second), the shield told that rate
 and the torque applied at the start (the arm held against gravity), in these scenarios:
 
 * ``pd100+``, ``pd100-``, ``pd400+``, ``pd400-``: a joint PD (``kp`` 100 or 400 N·m/rad) to
@@ -32,8 +33,9 @@ from ..inertia import scale_inertias
 from ..robot import Robot
 from ..shield import Shield
 from ..simulation import simulate
+from .scenarios import torque_rate_for
 
-__all__ = ["DEFAULT_ROBOTS", "RateRun", "main", "rate_of", "rate_scenarios", "run_scenario"]
+__all__ = ["DEFAULT_ROBOTS", "RateRun", "main", "rate_scenarios", "run_scenario"]
 
 DEFAULT_ROBOTS = ("panda", "ur5", "ur10", "xarm7", "kinova")
 
@@ -56,11 +58,6 @@ class _Scenario:
     v0: np.ndarray
     plant: Robot | None = None
     delay: int = 0
-
-
-def rate_of(robot: Robot) -> np.ndarray:
-    """The rate the arm is run at [N·m/s]: its profile's, else 5 × its effort limits per second."""
-    return robot.torque_rate if np.isfinite(robot.torque_rate).all() else 5.0 * robot.effort_limit
 
 
 def _sine(robot: Robot) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
@@ -110,7 +107,7 @@ def run_scenario(
 ) -> RateRun:
     """Run one scenario of :func:`rate_scenarios` behind the rate clamp (and ``cutoff`` [Hz])."""
     sc = rate_scenarios(robot)[name]
-    rate = rate_of(robot)
+    rate = torque_rate_for(robot)
     held = np.array(pin.computeGeneralizedGravity(robot.model, robot.model.createData(), sc.q0))
     controller = sc.nominal
     if shielded:
@@ -148,7 +145,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("|---|---|---|---:|---:|---:|")
     for name in args.robots:
         robot = Robot.load(name)
-        rate = rate_of(robot)
+        rate = torque_rate_for(robot)
         label = f"{rate[0]:g}" if np.all(rate == rate[0]) else "5 × effort"
         for scenario in rate_scenarios(robot):
             r = run_scenario(robot, scenario, cutoff=args.cutoff, duration=args.duration)

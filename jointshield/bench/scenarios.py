@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ..actuator import FRANKA_TORQUE_RATE, Actuator, gravity
+from ..actuator import Actuator, gravity
 from ..controllers import BangBang, ComputedTorque, GravityCompensation, JointPD, ZeroTorque
 from ..errors import ConfigurationError
 from ..inertia import scale_inertias
@@ -54,10 +54,7 @@ Q_NOISE = 1e-3
 V_NOISE = 1e-2
 #: Longest rollout of the quick suite [s].
 QUICK_DURATION = 0.6
-#: Published torque-rate limits [N·m/s] of the arms whose interface has one, by robot name:
-#: libfranka's ``kMaxTorqueRate`` on the panda.
-PUBLISHED_TORQUE_RATES = {"panda": FRANKA_TORQUE_RATE}
-#: The torque-rate limit of the other arms, in effort limits per second: full effort from zero
+#: The torque-rate limit of the arms without a published one (``Robot.torque_rate``), in effort limits per second: full effort from zero
 #: in 0.2 s.
 EFFORTS_PER_SECOND = 5.0
 
@@ -65,13 +62,14 @@ EFFORTS_PER_SECOND = 5.0
 def torque_rate_for(robot: Robot) -> Array:
     """The torque-rate limit :math:`R` [N·m/s] per DoF ``(nv,)`` of the ``rate_limited`` scenario.
 
-    The arm's published limit where there is one (:data:`PUBLISHED_TORQUE_RATES`: 1000 N·m/s on
+    The arm's published limit where its profile gives one (``Robot.torque_rate``: 1000 N·m/s on
     the panda, libfranka's ``kMaxTorqueRate``), else :data:`EFFORTS_PER_SECOND` times each
     joint's effort limit per second (full effort in 0.2 s), at least 1 N·m/s (a joint without an
     effort limit).
     """
-    if robot.name in PUBLISHED_TORQUE_RATES:
-        return np.full(robot.nv, PUBLISHED_TORQUE_RATES[robot.name])
+    published = np.asarray(robot.torque_rate, dtype=float)
+    if np.isfinite(published).all():
+        return published.copy()
     return np.maximum(EFFORTS_PER_SECOND * np.asarray(robot.effort_limit, dtype=float), 1.0)
 
 
