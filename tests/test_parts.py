@@ -132,7 +132,8 @@ def test_the_filter_says_which_solver_gave_the_torque() -> None:
     tau = np.zeros(r.nv)
     a = shield.dynamics.forward(q, v, tau)
     minv = shield.dynamics.inverse_mass(q, dense=False)
-    out = filter_torque(v, tau, a, rows, minv, np.array(r.effort_limit), True, 1e-3)
+    effort = np.array(r.effort_limit)
+    out = filter_torque(v, tau, a, rows, minv, effort, -effort, effort, 1e-3)
     assert out.solver == "daqp"
     assert np.all(np.abs(out.tau) <= r.effort_limit * (1 + 1e-12))
     np.testing.assert_allclose(out.a, shield.dynamics.forward(q, v, out.tau), rtol=1e-9, atol=1e-9)
