@@ -10,6 +10,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .actuator import FRANKA_TORQUE_RATE, Actuator
     from .barriers import Arcsin, Atanh, Banded, Barrier, Log, band_envelope, band_profile, band_slopes
     from .controllers import BangBang, ComputedTorque, Controller, GravityCompensation, JointPD, ZeroTorque
     from .errors import (
@@ -36,6 +37,8 @@ __version__ = "0.1.0"
 
 #: Where each public name is defined: ``name -> module`` (relative to the package).
 _EXPORTS = {
+    "FRANKA_TORQUE_RATE": "actuator",
+    "Actuator": "actuator",
     "ActuationError": "errors",
     "Arcsin": "barriers",
     "Atanh": "barriers",
@@ -89,6 +92,7 @@ _EXPORTS = {
 
 __all__ = [
     "ActuationError",
+    "Actuator",
     "Arcsin",
     "Atanh",
     "Banded",
@@ -101,6 +105,7 @@ __all__ = [
     "Controller",
     "EXAMPLE_ROBOTS",
     "ExportResult",
+    "FRANKA_TORQUE_RATE",
     "GeneralShield",
     "GravityCompensation",
     "InvalidInputError",

@@ -38,6 +38,7 @@ __all__ = [
     "faults_parser",
     "main",
     "main_parser",
+    "rate_parser",
     "recovery_parser",
     "run_tool",
     "soak_parser",
@@ -385,6 +386,13 @@ def soak_parser() -> argparse.ArgumentParser:
         default="told",
         help="told: latency, inertia_error and margin; default: Shield(robot)",
     )
+    parser.add_argument(
+        "--rate-limited",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="share of the rollouts that draw the rate-limited actuator (default 0: none); replay with the same P",
+    )
     parser.add_argument("--replay", type=int, default=None, help="run only the rollout of this seed and describe it")
     parser.add_argument(
         "--list", action="store_true", help="print every violating or non-finite rollout, and every start excursion"
@@ -418,6 +426,19 @@ def faults_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=2.0, help="chatter: length of each run [s]")
     parser.add_argument("--wide", action="store_true", help="faults: larger noise and finer inertia levels")
     parser.add_argument("--figure", default=None, help="chatter: write a figure of Δτ/effort over time here")
+    return parser
+
+
+def rate_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.rate`` (:func:`jointshield.bench.rate.main`)."""
+    from .bench import rate
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.rate", description=_summary(rate))
+    parser.add_argument("--robots", nargs="+", default=list(rate.DEFAULT_ROBOTS), help="example robot names")
+    parser.add_argument(
+        "--cutoff", type=float, default=None, help="the interface's low-pass filter [Hz] (default none)"
+    )
+    parser.add_argument("--duration", type=float, default=2.0, help="length of each run [s]")
     return parser
 
 

@@ -41,7 +41,7 @@ def _array(values: Any, n: int, fill: float) -> Array | None:
 
 def robot_record(robot: Robot) -> dict[str, Any]:
     """What rebuilds ``robot``: its name, URDF path and text, package directories, locked joints
-    and limit overrides. A robot made from a model in code records no URDF.
+    and limit overrides (torque rate included). A robot made from a model in code records no URDF.
     """
     return {
         "name": robot.name,
@@ -51,6 +51,7 @@ def robot_record(robot: Robot) -> dict[str, Any]:
         "locked_joints": {k: float(v) for k, v in robot.locked_joints.items()},
         "effort_override": _json_list(robot.effort_override),
         "velocity_override": _json_list(robot.velocity_override),
+        "torque_rate_override": _json_list(robot.torque_rate_override),
     }
 
 
@@ -82,7 +83,8 @@ def robot_from_record(record: Mapping[str, Any], package_dirs: Sequence[str | os
     )
     eff = _array(record.get("effort_override"), robot.nv, math.nan)
     vel = _array(record.get("velocity_override"), robot.nv, math.nan)
-    if eff is None and vel is None:
+    rate = _array(record.get("torque_rate_override"), robot.nv, math.nan)
+    if eff is None and vel is None and rate is None:
         return robot
     return Robot(
         model=robot.model,
@@ -92,6 +94,7 @@ def robot_from_record(record: Mapping[str, Any], package_dirs: Sequence[str | os
         locked_joints=robot.locked_joints,
         effort_override=eff,
         velocity_override=vel,
+        torque_rate_override=rate,
         urdf_text=robot.urdf_text,
     )
 
