@@ -6,19 +6,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 import jointshield as js
+from jointshield.inertia import scale_inertias
 
 
 def _scaled_plant(robot: js.Robot, scale: float) -> js.Robot:
     """A copy of ``robot`` whose link masses and inertias are multiplied by ``scale``."""
-    model = pin.Model(robot.model)
-    for i in range(1, model.njoints):
-        inert = model.inertias[i]
-        model.inertias[i] = pin.Inertia(inert.mass * scale, inert.lever, inert.inertia * scale)
-    return js.Robot(model, name=f"{robot.name}×{scale:g}")
+    return js.Robot(scale_inertias(robot.model, scale), name=f"{robot.name}×{scale:g}")
 
 
 @pytest.fixture
@@ -50,10 +46,8 @@ def _push_past_limits(
     """A shielded joint PD (``kp`` 200, ``kd`` 20) from the neutral configuration to 0.3 rad past
     every upper limit, with the loop's faults as keywords and ``shield_options`` for the shield."""
     shield = js.Shield(robot, control_dt=control_dt, **shield_options)  # type: ignore[arg-type]
-    target = robot.neutral()
     lim = robot.limited
-    target[robot.q_index[lim]] = robot.upper[lim] + 0.3
-    nominal = js.JointPD(robot, target, kp=200.0, kd=20.0)
+    nominal = js.JointPD(robot, robot.past_limit_target(0.3), kp=200.0, kd=20.0)
     traj = js.simulate(
         robot,
         shield.wrap(nominal),
