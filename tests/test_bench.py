@@ -320,7 +320,9 @@ def test_step_cost_measures_a_free_and_an_in_band_state() -> None:
         step_cost.load_bench_robot("no_such_robot")
 
 
-def test_python_m_jointshield_bench_runs_the_runner(monkeypatch) -> None:
+def test_python_m_jointshield_bench_runs_the_runner(monkeypatch, capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setattr(sys, "argv", ["jointshield.bench", "--task-timeout", "0", "--robots", "planar3"])
-    with pytest.raises(js.ConfigurationError, match="--task-timeout must be > 0"):
+    with pytest.raises(SystemExit) as exit_info:
         runpy.run_module("jointshield.bench", run_name="__main__")
+    assert exit_info.value.code == 2
+    assert "--task-timeout must be > 0" in capsys.readouterr().err

@@ -33,6 +33,15 @@ def test_readme_quick_start_runs(urdf: str, tmp_path: Path, monkeypatch: pytest.
     assert js.Trajectory.load(tmp_path / "run.npz").meta["robot_source"]["urdf"] == str(path)
 
 
+def test_readme_rate_limited_snippet_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    (code,) = _blocks(ROOT / "README.md", "## Rate-limited torque interfaces")
+    scope: dict[str, object] = {}
+    exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 - the README's own code
+    step = float(capsys.readouterr().out.split()[-1])
+    assert 0.0 < step <= 1.0 + 1e-12  # a 50 N·m nominal, clamped to 1 N·m in one period
+    assert scope["shield"].torque_rate.tolist() == [1000.0] * 7  # type: ignore[attr-defined]
+
+
 def test_visualization_doc_snippets_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     doc = ROOT / "docs" / "visualization.md"
     blocks = re.findall(r"```python\n(.*?)```", doc.read_text(), re.S)
