@@ -368,9 +368,8 @@ class GeneralShield:
         jac = self.maps.jacobian(qq, t, self.nv)
         self._check_actuation(qq, t, jac, self._target_actuation(qq, mass, b))
         gf = gbar + jac.T @ jac
-        rhs0 = -self.target_coriolis(qq, vv) - grav
-        if jac.shape[0]:
-            rhs0 = rhs0 - jac.T @ self.maps.drift(qq, vv, t)
+        barrier = jac.T @ self.maps.drift(qq, vv, t) if jac.shape[0] else np.zeros(self.nv)
+        rhs0 = -self.target_coriolis(qq, vv) - grav - barrier
         try:
             a = np.linalg.solve(gf, rhs0 + b @ un) + np.linalg.solve(mass, b @ ww)
         except np.linalg.LinAlgError as exc:
@@ -378,27 +377,36 @@ class GeneralShield:
         force = mass @ a + h
         u, *_ = np.linalg.lstsq(b, force, rcond=None)
         resid = force - b @ u
-        scale = max(1.0, float(np.max(np.abs(force))), float(np.max(np.abs(mass @ a))))
+        # the force is a difference of the barrier terms, which grow without bound at the boundary:
+        # the residual is judged against the largest term that entered it
+        terms = (force, mass @ a, h, barrier, jac.T @ (jac @ a) if jac.shape[0] else force)
+        scale = max(1.0, *(float(np.max(np.abs(x))) for x in terms))
         if float(np.max(np.abs(resid))) > self.tol * scale:
-            self._explain_mismatch(qq, vv, mass, h, grav, b, gbar, resid)
+            self._explain_mismatch(qq, vv, mass, h, grav, b, gbar, resid, bool(np.any(un)))
         energy = 0.5 * float(vv @ gf @ vv) + self.plant.potential(qq)
         return ShieldState(a=a, u=np.asarray(u, dtype=float), metric=gf, jacobian=jac, energy=energy)
 
     def _explain_mismatch(
-        self, q: Array, v: Array, mass: Array, h: Array, grav: Array, b: Array, gbar: Array, resid: Array
+        self, q: Array, v: Array, mass: Array, h: Array, grav: Array, b: Array, gbar: Array, resid: Array, nominal: bool
     ) -> None:
         force0 = mass @ np.linalg.solve(gbar, -self.target_coriolis(q, v) - grav) + h
         u0, *_ = np.linalg.lstsq(b, force0, rcond=None)
         r0 = force0 - b @ u0
-        if float(np.max(np.abs(r0))) > self.tol * max(1.0, float(np.max(np.abs(force0)))):
+        if self.shaped and float(np.max(np.abs(r0))) > self.tol * max(1.0, float(np.max(np.abs(force0)))):
             raise ConfigurationError(
                 "the shaped metric fails the matching conditions in the unactuated directions at "
                 f"q={q.tolist()}, v={v.tolist()}: unmatched generalised force {np.round(r0, 9).tolist()} "
                 "(the target's accelerations cannot be produced by B u)"
             )
+        if self.shaped and nominal:
+            raise ConfigurationError(
+                f"the nominal input cannot be matched through B on the shaped target at q={q.tolist()}: "
+                f"unmatched generalised force {np.round(resid, 9).tolist()}; pass it as w instead of u_nom"
+            )
         raise ConfigurationError(
-            f"the nominal input cannot be matched through B on the shaped target at q={q.tolist()}: "
-            f"unmatched generalised force {np.round(resid, 9).tolist()}; pass it as w instead of u_nom"
+            f"the closed loop's generalised force at q={q.tolist()}, v={v.tolist()} is not in range(B): "
+            f"unmatched {np.round(resid, 9).tolist()} (relative tolerance {self.tol:g}); "
+            "the complete metric may be too ill-conditioned here"
         )
 
     def acceleration(
