@@ -7,7 +7,8 @@
        alpha = m l^2 = 0.0509684 kg m^2, beta = m l = 0.1019368 kg m,
        gamma = M + m = 0.4038736 kg,     D = -m g l = -1.0 J,
      so the upright rest state has energy -D = 1 J (the level E* = 1 of the paper), and
-     M/m = 0.981 < 1 + kappa for kappa = 1.2, as the controlled-Lagrangian stabilisation needs. -->
+     M/m = 0.981 < kappa = 1.2: the controlled-Lagrangian metric of case b) makes the upright state
+     a centre only for kappa > M/m (its determinant there, m l^2 (M - kappa m), must be negative). -->
 <robot name="cartpole">
   <link name="world"/>
   <link name="cart">

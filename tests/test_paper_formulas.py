@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from jointshield import Robot, paper
-from jointshield.general import GeneralShield, PinocchioPlant
-from jointshield.maps import LogOutsideDisk, ZMap
+from jointshield.general import GeneralShield
+from jointshield.maps import LogOutsideDisk
 from jointshield.robot import profiles_dir
 
 rng = np.random.default_rng(16)
