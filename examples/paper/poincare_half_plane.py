@@ -43,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ax[1].legend()
     ax[2].semilogy(vertical.t, np.abs(vertical.v[:, 1]))
     assert vertical.stopped is not None and vertical.t[-1] < 3.0, "expected a finite-time singularity"
-    ax[2].set_title(f"paper's L_P, x'(0)=0: |y'| blows up at y* (t = {vertical.t[-1]:.3g} s)")
+    ax[2].set_title(f"paper's L_P, x'(0)=0: |y'| blows up at y*\n(t = {vertical.t[-1]:.3g} s)", fontsize=10)
     ax[2].set_xlabel("t [s]")
     ax[2].set_ylabel("|y'| [m/s]")
     print(f"min y (paper) = {runs['paper'].q[:, 1].min():.4g} m, (complete) = {runs['complete'].q[:, 1].min():.4g} m")
