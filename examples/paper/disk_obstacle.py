@@ -34,7 +34,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             if sign > 0:
                 ax[1].semilogy(run.t, r - 1.0, style, color="k", label=label)
         if turn > 1.0:
-            assert np.isclose(r.min(), turn, rtol=1e-4), "the fly-by does not turn at |L| / sqrt(2E)"
+            if r[-1] > r.min():  # past the turning point (a short --duration may stop before it)
+                assert np.isclose(r.min(), turn, rtol=1e-4), "the fly-by does not turn at |L| / sqrt(2E)"
             print(f"{label}: turns at r = |L|/sqrt(2E) = {turn:.5f} m, leaves to r = {r[-1]:.3f} m")
         else:
             print(f"{label}: |L|/sqrt(2E) = {turn:.3f} < 1, r - 1 = {r[-1] - 1:.3g} m at t = {run.t[-1]:g} s")
