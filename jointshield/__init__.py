@@ -16,6 +16,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .errors import (
         ActuationError,
         ConfigurationError,
+        InterfaceError,
         InvalidInputError,
         JointShieldError,
         LimitsError,
@@ -54,6 +55,7 @@ _EXPORTS = {
     "ExportResult": "viz",
     "GeneralShield": "general",
     "GravityCompensation": "controllers",
+    "InterfaceError": "errors",
     "InvalidInputError": "errors",
     "JointPD": "controllers",
     "JointShieldError": "errors",
@@ -108,6 +110,7 @@ __all__ = [
     "FRANKA_TORQUE_RATE",
     "GeneralShield",
     "GravityCompensation",
+    "InterfaceError",
     "InvalidInputError",
     "JointPD",
     "JointShieldError",

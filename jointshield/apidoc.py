@@ -16,7 +16,7 @@ from pathlib import Path
 __all__ = ["MODULES", "api_markdown", "main"]
 
 #: The modules whose ``__all__`` the reference covers, in its order.
-MODULES = ("jointshield", "jointshield.viz")
+MODULES = ("jointshield", "jointshield.hardware", "jointshield.viz")
 
 
 def _signature(obj: object) -> str:

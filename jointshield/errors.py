@@ -16,6 +16,7 @@ def _choices(values: Iterable[object], limit: int = 40) -> str:
 __all__ = [
     "ActuationError",
     "ConfigurationError",
+    "InterfaceError",
     "InvalidInputError",
     "JointShieldError",
     "LimitsError",
@@ -66,6 +67,12 @@ class InvalidInputError(JointShieldError, ValueError):
 
 class ConfigurationError(JointShieldError, ValueError):
     """Options that are out of range or contradict each other."""
+
+
+class InterfaceError(JointShieldError):
+    """A robot's torque interface is not running, or refused a command (see
+    :mod:`jointshield.hardware`).
+    """
 
 
 class OutsideLimitsError(JointShieldError):

@@ -26,7 +26,7 @@ from .validation import real_array, real_number
 
 Array = NDArray[np.float64]
 
-__all__ = ["ContinuousResult", "simulate", "simulate_continuous"]
+__all__ = ["ContinuousResult", "Integrator", "simulate", "simulate_continuous"]
 
 
 def _state(robot: Robot, q0: ArrayLike, v0: ArrayLike | None) -> tuple[Array, Array]:
@@ -119,7 +119,7 @@ def simulate(
     delay = _check_options(integrator, delay, q_noise, v_noise, seed, external)
     nsub = _substeps(substeps, control_dt)
     plant_robot = _plant(robot, plant)
-    integrate = _Integrator(plant_robot, control_dt / nsub, nsub, integrator)
+    integrate = Integrator(plant_robot, control_dt / nsub, nsub, integrator)
     effort = np.asarray(plant_robot.effort_limit, dtype=float)
     if actuator is not None and not isinstance(actuator, Actuator):
         raise ConfigurationError(f"actuator must be a jointshield.Actuator; got {type(actuator).__name__}")
@@ -282,8 +282,12 @@ def _external(external: Callable[[float, Array, Array], ArrayLike], t: float, q:
     return ext
 
 
-class _Integrator:
-    """The plant's forward dynamics over one control period of ``nsub`` steps of ``h`` [s]."""
+class Integrator:
+    """The plant's forward dynamics over one control period: ``nsub`` steps of ``h`` [s] of
+    :func:`pinocchio.aba`, by semi-implicit Euler (``integrator="euler"``) or ``"rk4"``, the
+    torque held over the period. :func:`simulate` runs one per rollout;
+    :class:`~jointshield.hardware.SimulatedInterface` steps one period per command.
+    """
 
     def __init__(self, plant: Robot, h: float, nsub: int, integrator: str) -> None:
         self.robot = plant

@@ -22,7 +22,7 @@ def _blocks(path: Path, after: str) -> list[str]:
 
 @pytest.mark.parametrize("urdf", ["kinova_description/robots/kinova.urdf", "panda_description/urdf/panda.urdf"])
 def test_readme_quick_start_runs(urdf: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    (code,) = _blocks(ROOT / "README.md", "## Wrap your controller")
+    code = _blocks(ROOT / "README.md", "## Wrap your controller")[0]  # the quick start; the rest are fragments
     path = js.example_robot_data_dir() / urdf  # kinova has continuous joints: nq = 9, nv = 6
     code = code.replace('"my_arm.urdf"', repr(str(path))).replace("duration=3.0", "duration=0.2")
     monkeypatch.chdir(tmp_path)

@@ -16,6 +16,10 @@ PACKAGE = ROOT / "jointshield"
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 #: Import names that ``importlib.metadata`` cannot map: the cmeel wheels install under ``cmeel.prefix``.
 CMEEL = {"pinocchio": "pin"}
+#: Import names of the hardware extra, mapped whether or not it is installed.
+HARDWARE_IMPORTS = {"pylibfranka": "pylibfranka", "rtde_control": "ur-rtde", "rtde_receive": "ur-rtde"}
+#: The modules that import the hardware extra's libraries (lazily, when an adapter starts).
+ADAPTERS = {PACKAGE / "hardware" / "franka.py", PACKAGE / "hardware" / "ur.py"}
 
 
 def _name(requirement: str) -> str:
@@ -40,7 +44,8 @@ def _third_party(paths: list[Path]) -> dict[str, set[str]]:
     found: dict[str, set[str]] = {}
     for path in paths:
         for top in _imports(path) - set(sys.stdlib_module_names) - {"jointshield", "__future__"}:
-            for dist in [CMEEL[top]] if top in CMEEL else dists.get(top, [top]):
+            known = CMEEL.get(top) or HARDWARE_IMPORTS.get(top)
+            for dist in [known] if known else dists.get(top, [top]):
                 found.setdefault(_name(dist), set()).add(str(path.relative_to(ROOT)))
     return found
 
@@ -57,7 +62,7 @@ def test_every_package_is_shipped() -> None:
 
 def test_every_import_of_the_core_is_a_dependency() -> None:
     deps = {_name(r) for r in PYPROJECT["project"]["dependencies"]}
-    core = [p for p in PACKAGE.rglob("*.py") if "bench" not in p.relative_to(PACKAGE).parts]
+    core = [p for p in PACKAGE.rglob("*.py") if "bench" not in p.relative_to(PACKAGE).parts and p not in ADAPTERS]
     # the runtime dependencies of a dependency count too (meshcat brings umsgpack)
     indirect = {_name(r) for d in deps for r in (metadata.requires(d) or []) if "extra ==" not in r}
     missing = {d: sorted(f) for d, f in _third_party(core).items() if d not in deps | indirect}
@@ -74,6 +79,17 @@ def test_the_benchmark_needs_only_its_extra() -> None:
     assert missing == {}
 
 
-@pytest.mark.parametrize("extra", ["test", "dev", "bench"])
+def test_the_hardware_adapters_need_only_their_extra() -> None:
+    allowed = {
+        _name(r)
+        for r in [*PYPROJECT["project"]["dependencies"], *PYPROJECT["project"]["optional-dependencies"]["hardware"]]
+    }
+    found = _third_party(sorted(ADAPTERS))
+    assert {"pylibfranka", "ur-rtde"} <= set(found), "the adapters no longer import their libraries"
+    missing = {d: sorted(f) for d, f in found.items() if d not in allowed}
+    assert missing == {}
+
+
+@pytest.mark.parametrize("extra", ["test", "dev", "bench", "hardware"])
 def test_extras_exist(extra: str) -> None:
     assert extra in PYPROJECT["project"]["optional-dependencies"]
