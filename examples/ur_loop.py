@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     robot = js.Robot.load(args.robot)
-    # UR's direct torque adds gravity; it documents no rate limit, so the shield is told a ramp
+    # UR's direct torque adds gravity; its manual names no rate limit, so the shield is told a ramp
     # of 5 x effort per second to keep the command smooth.
     rate = 5.0 * robot.effort_limit
     shield = js.Shield(robot, torque_rate=rate, gravity="robot", control_dt=PERIOD)

@@ -81,7 +81,6 @@ class ShortReading(Recorder):
 
 
 # ---------------------------------------------------------------------------------------------- the loop
-@pytest.mark.slow
 def test_the_loop_holds_the_limits_behind_the_rate_clamp_where_the_bare_loop_crosses() -> None:
     r, lim = panda(), panda().limited
     shielded = franka_like()
@@ -236,3 +235,13 @@ def test_the_ur_adapter_speaks_the_installed_ur_rtde() -> None:
     assert interface.command(np.arange(6.0)) == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
     with pytest.raises(js.InvalidInputError, match="non-finite"):
         interface.command([np.inf] + [0.0] * 5)
+
+
+@pytest.mark.skipif(HAS_PYLIBFRANKA and HAS_UR_RTDE, reason="pylibfranka and ur_rtde are both installed")
+def test_a_missing_library_says_how_to_install_it() -> None:
+    if not HAS_PYLIBFRANKA:
+        with pytest.raises(js.ConfigurationError, match=r"pip install 'jointshield\[hardware\]'"):
+            hardware.FrankaInterface(LOOPBACK).command(np.zeros(7))
+    if not HAS_UR_RTDE:
+        with pytest.raises(js.ConfigurationError, match=r"pip install 'jointshield\[hardware\]'"):
+            hardware.URInterface.library()

@@ -12,7 +12,7 @@ gravity itself: the torque sent excludes gravity, so the shield runs with
 
 The RTDE receive interface reports no direct-torque command, so :meth:`URInterface.read`
 reports the last torque this adapter sent, zero before the first (the controller then applying
-gravity compensation alone). UR documents no torque-rate limit on ``direct_torque``; a shield
+gravity compensation alone). UR's manual page for ``direct_torque`` names no torque-rate limit; a shield
 told one (``torque_rate=``) keeps the commands that smooth. In the simulator that interface is
 ``Actuator(adds_gravity=True)``.
 
