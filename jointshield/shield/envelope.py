@@ -168,7 +168,7 @@ class Envelope:
         """
         lo_p, hi_p = self.position_bounds(ql, v[self.limited], sig, f1, gather)
         if self.rate_limited is not None and self.govern_velocity and a is not None:
-            lo_p, hi_p = self._braking_bounds(ql, v, a, lo_p, hi_p)
+            lo_p, hi_p = self._braking_bounds(ql, v, a, sig, lo_p, hi_p)
         keep = np.isfinite(lo_p) | np.isfinite(hi_p)
         dofs, los, his = [self.limited[keep]], [lo_p[keep]], [hi_p[keep]]
         ws, units = [np.full(int(keep.sum()), POSITION_WEIGHT)], [self.reference_speed[keep]]
@@ -195,45 +195,32 @@ class Envelope:
             np.concatenate(dofs), np.concatenate(los), np.concatenate(his), np.concatenate(ws), np.concatenate(units)
         )
 
-    def _toward(self, ql: Array, v: Array, a: Array, side: float) -> tuple[Array, Array, Array]:
-        """Per limited DoF, toward its upper (``side`` 1) or lower (−1) held limit: the distance
-        left [rad], and the next-step speed [rad/s] and the acceleration [rad/s²] under ``a``.
+    def _toward(self, ql: Array, v: Array, a: Array) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+        """Per limited DoF: the distance to the held limit ahead [rad], and the next-step speed
+        [rad/s] and acceleration [rad/s²] toward it under ``a``, and which side it is on.
         """
         assert self.rate_limited is not None
-        d = self.rate_limited.halfrange - side * (ql - self.center)
-        al = side * a[self.limited]
-        return d, side * v[self.limited] + al * self.control_dt, al
+        upper_side = ql > self.center
+        sign = np.where(upper_side, 1.0, -1.0)
+        d = self.rate_limited.halfrange - np.abs(ql - self.center)
+        al = sign * a[self.limited]
+        return d, sign * v[self.limited] + al * self.control_dt, al, upper_side
 
-    def _watched(self, d: Array, vn: Array, an: Array) -> tuple[Array, NDArray[np.bool_]]:
-        """The stopping distance [rad] toward one limit, and where its row may bind: past
-        ``BRAKING_WATCH`` of the distance left, not within the frozen depth (the recovery's).
+    def _braking_bounds(self, ql: Array, v: Array, a: Array, sig: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
+        """``(lo, hi)`` tightened by the rate-limited brake's rows where they may bind: the
+        stopping distance at the candidate is more than ``BRAKING_WATCH`` of the distance left.
         """
         brake = self.rate_limited
         assert brake is not None
-        s = stopping_distance(vn, an, brake.deceleration, brake.jerk[self.limited])[0]
-        watch = (s + vn * self.control_dt > BRAKING_WATCH * d) & (d > (1.0 - SIGMA_MAX) * self.band)
-        return s, watch
-
-    def _braking_bounds(self, ql: Array, v: Array, a: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
-        """``(lo, hi)`` tightened by the rate-limited brake's rows toward either limit, where
-        they may bind (see :meth:`_watched`): both limits, whichever half of the range the joint
-        is in, so that a joint crossing the middle fast meets no sudden row.
-        """
-        brake = self.rate_limited
-        assert brake is not None
+        d, vn, an, upper_side = self._toward(ql, v, a)
         jerk = brake.jerk[self.limited]
-        for side in (1.0, -1.0):
-            d, vn, an = self._toward(ql, v, a, side)
-            _, watch = self._watched(d, vn, an)
-            if not watch.any():
-                continue
-            bound = braking_speed_bound(vn, an, d, brake.deceleration, jerk, self.control_dt)
-            bound = np.where(watch, bound, np.inf)
-            if side > 0:
-                hi = np.minimum(hi, bound)
-            else:
-                lo = np.maximum(lo, -bound)
-        return lo, hi
+        s = stopping_distance(vn, an, brake.deceleration, jerk)[0]
+        watch = (s + vn * self.control_dt > BRAKING_WATCH * d) & (sig < SIGMA_MAX)
+        if not watch.any():
+            return lo, hi
+        bound = braking_speed_bound(vn, an, d, brake.deceleration, jerk, self.control_dt)
+        bound = np.where(watch, bound, np.inf)
+        return np.where(upper_side, lo, np.maximum(lo, -bound)), np.where(upper_side, np.minimum(hi, bound), hi)
 
     def holds(self, ql: Array, v: Array, a: Array) -> bool:
         """Under a rate limit: whether the next-step state under the acceleration ``a``
@@ -243,9 +230,10 @@ class Envelope:
         brake = self.rate_limited
         assert brake is not None
         dt = self.control_dt
-        for side in (1.0, -1.0):
-            if self._watched(*self._toward(ql, v, a, side))[1].any():
-                return False
+        d, vn, an, _ = self._toward(ql, v, a)
+        s = stopping_distance(vn, an, brake.deceleration, brake.jerk[self.limited])[0]
+        if (s + vn * dt > BRAKING_WATCH * d).any():
+            return False
         vr = self.velocity_rows
         if not vr.size:
             return True
