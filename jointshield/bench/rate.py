@@ -62,9 +62,9 @@ class _Scenario:
 
 def _sine(robot: Robot) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
     lim = robot.limited
-    span = (robot.upper - robot.lower)[lim]
+    span = robot.upper[lim] - robot.lower[lim]
     mid = robot.neutral()
-    center = 0.5 * (robot.upper + robot.lower)[lim]
+    center = 0.5 * (robot.upper[lim] + robot.lower[lim])
     pd = JointPD(robot, mid, kp=300.0, kd=35.0)
     phase = np.arange(lim.sum())
 
