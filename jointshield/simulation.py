@@ -15,7 +15,6 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 from .actuator import Actuator
 from .errors import ConfigurationError, InvalidInputError
@@ -390,6 +389,8 @@ def simulate_continuous(
     event.terminal = True  # type: ignore[attr-defined]
     event.direction = -1  # type: ignore[attr-defined]
     t_eval = np.linspace(0.0, duration, samples)
+    from scipy.integrate import solve_ivp  # only the continuous-time runs need SciPy's integrator
+
     sol = solve_ivp(
         rhs,
         (0.0, duration),
