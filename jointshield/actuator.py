@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigurationError
 from .robot import Robot
-from .validation import flag, real_array, real_number
+from .validation import flag, real_array, real_number, torque_rates
 
 Array = NDArray[np.float64]
 
@@ -76,13 +76,7 @@ class Actuator:
 
     def rate(self, nv: int) -> Array:
         """The rate limit per DoF ``(nv,)`` [N·m/s], ``inf`` where there is none."""
-        if self.torque_rate is None:
-            return np.full(nv, np.inf)
-        r = real_array(self.torque_rate, "torque_rate", ConfigurationError)
-        r = np.full(nv, float(r)) if r.ndim == 0 else r
-        if r.shape != (nv,) or np.any(np.isnan(r)) or np.any(r <= 0.0):
-            raise ConfigurationError(f"torque_rate must be > 0 [N·m/s], a scalar or shape ({nv},); got {r.tolist()}")
-        return r
+        return np.full(nv, np.inf) if self.torque_rate is None else torque_rates(self.torque_rate, nv)
 
     def gain(self, control_dt: float) -> float:
         """The low-pass filter's gain :math:`\\gamma` per period (1 without a filter)."""

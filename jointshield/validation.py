@@ -13,7 +13,7 @@ from .errors import ConfigurationError, InvalidInputError, JointShieldError
 
 Array = NDArray[np.float64]
 
-__all__ = ["flag", "real_array", "real_number", "vector", "whole_number"]
+__all__ = ["flag", "real_array", "real_number", "torque_rates", "vector", "whole_number"]
 
 
 def real_number(value: object, what: str) -> float:
@@ -46,6 +46,19 @@ def vector(x: ArrayLike, n: int, what: str, error: type[JointShieldError] = Inva
         if bad:  # a finite vector can still overflow its sum
             raise error(f"{what} has non-finite entries at indices {bad}")
     return arr
+
+
+def torque_rates(value: ArrayLike, nv: int) -> Array:
+    """A torque-rate limit as ``(nv,)`` [N·m/s]: a scalar or ``(nv,)``, each entry ``> 0``
+    (``inf`` for none), or a :class:`ConfigurationError`.
+    """
+    r = real_array(value, "torque_rate", ConfigurationError)
+    r = np.full(nv, float(r)) if r.ndim == 0 else r
+    if r.shape != (nv,) or np.any(np.isnan(r)) or np.any(r <= 0.0):
+        raise ConfigurationError(
+            f"torque_rate must be > 0 [N·m/s] (inf for none), a scalar or shape ({nv},); got {r.tolist()}"
+        )
+    return r
 
 
 def flag(value: object, what: str) -> bool:

@@ -172,7 +172,7 @@ def test_transparent_wherever_the_nominal_respects_the_rate() -> None:
         nominal = applied + rng.uniform(-0.9, 0.9, r.nv) * 0.05  # well within the rate of the applied torque
         np.testing.assert_array_equal(shield.torque(q, v, nominal, applied=applied), nominal)
     # the same state with a nominal that jumps faster than the rate: the shield moves at the rate
-    out = shield.torque(q, v, applied + 5e-3 * r.effort_limit / r.effort_limit.max() + 1.0, applied=applied)
+    out = shield.torque(q, v, applied + 2.0, applied=applied)
     assert np.all(np.abs(out - applied) <= 1.0 + 1e-12)
     assert np.any(np.abs(out - applied) > 0.99)
 

@@ -108,8 +108,8 @@ INERTIA_FLOOR = 1e-9
 class ShieldParameters:
     r"""The per-DoF quantities the shield is derived from, all ``(nv,)`` and read-only.
 
-    Zero on DoFs that are not shielded, except ``speed_limit`` and ``acceleration_bound``,
-    which are given on every DoF.
+    Zero on DoFs that are not shielded, except ``speed_limit``, ``acceleration_bound``,
+    ``torque_rate`` and ``braking_jerk``, which are given on every DoF.
 
     Attributes
     ----------
@@ -121,7 +121,9 @@ class ShieldParameters:
         :math:`(\tau_{max} - (1+e) g_{max}) / ((1+e) M_{ii,max})` [rad/s²], ``e`` the shield's
         ``inertia_error``: the deceleration full effort guarantees against gravity.
     braking_distance:
-        :math:`v_{max}^2 / (2 a_{brake})` [rad]: distance to stop from the velocity limit.
+        Distance [rad] to stop from the velocity limit: :math:`v_{max}^2 / (2 a_{brake})`, or
+        under a torque-rate limit the rate-limited brake's, from zero acceleration
+        (:func:`rate_limited_braking_distance`).
     band:
         Width of each barrier band [rad].
     damping:

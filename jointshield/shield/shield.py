@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..barriers import Banded, Barrier
 from ..errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
 from ..robot import Robot
-from ..validation import flag, real_array, real_number, vector, whole_number
+from ..validation import flag, real_array, real_number, torque_rates, vector, whole_number
 from .dynamics import ClosedLoop
 from .envelope import Envelope, RateLimitedBrake
 from .filter import filter_torque
@@ -120,12 +120,7 @@ def _rates(torque_rate: ArrayLike | None, robot: Robot) -> Array | None:
     """
     if torque_rate is None:
         return None
-    r = real_array(torque_rate, "torque_rate", ConfigurationError)
-    r = np.full(robot.nv, float(r)) if r.ndim == 0 else r
-    if r.shape != (robot.nv,) or np.any(np.isnan(r)) or np.any(r <= 0.0):
-        raise ConfigurationError(
-            f"torque_rate must be > 0 [N·m/s] (inf for none), a scalar or shape ({robot.nv},); got {r.tolist()}"
-        )
+    r = torque_rates(torque_rate, robot.nv)
     if np.isinf(r).all():  # no DoF has a limit: the same as none
         return None
     r.setflags(write=False)
