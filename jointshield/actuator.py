@@ -82,6 +82,16 @@ class Actuator:
         """The low-pass filter's gain :math:`\\gamma` per period (1 without a filter)."""
         return low_pass_gain(self.cutoff, control_dt)
 
+    def lag(self, control_dt: float) -> int:
+        r"""The whole control periods by which the low-pass filter delays the command: its mean
+        delay :math:`(1 - \gamma)/\gamma = 1/(2\pi f_c \Delta t)` periods, rounded up (0 without
+        a filter; 2 for libfranka's 100 Hz at 1 kHz). Add it to the ``latency`` of the
+        :class:`~jointshield.Shield` behind this interface: the shield then plans for the torque
+        that reaches the joints, not the one it sends.
+        """
+        g = self.gain(control_dt)
+        return 0 if g == 1.0 else math.ceil((1.0 - g) / g - 1e-9)
+
     def start(self, robot: Robot, q0: Array, control_dt: float, initial: ArrayLike | None = None) -> ActuatorState:
         """The interface's state at the start of a run. ``initial`` is the command it holds
         [N·m], ``(nv,)``; default the arm held against gravity: :math:`g(q_0)`, or zero when the

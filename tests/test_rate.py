@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import jointshield as js
+from jointshield.inertia import scale_inertias
 from jointshield.shield.braking import braking_speed_bound, governed_speed_bound, stopping_distance
 
 PANDA_RATE = 1000.0
@@ -297,3 +298,156 @@ def test_a_torque_applied_beyond_the_effort_limit_moves_back_at_the_rate() -> No
     applied = np.array(r.effort_limit) + 10.0  # 10 N·m beyond every effort limit
     out = shield.torque(q, v, np.zeros(r.nv), applied=applied)
     np.testing.assert_allclose(out, applied - 1.0, rtol=0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------- model error
+@pytest.mark.parametrize("name", ["panda", "xarm7"])
+def test_robust_rows_hold_on_every_plant_within_the_inertia_error(name: str) -> None:
+    """A model torque inside the rows :meth:`Envelope.robust` gives keeps the next-step speeds
+    of real plants with every inertia scaled by ``h ∈ [1 − e, 1 + e]`` (Pinocchio's ABA on the
+    scaled model) inside the original rows; on the boundary, the extreme plant meets them.
+    """
+    r = robot(name)
+    assert not np.any(r.model.armature), "the scaled plants are exact only without rotor inertia"
+    e, dt = 0.2, 1e-3
+    shield = js.Shield(r, torque_rate=5.0 * r.effort_limit, inertia_error=e)
+    env, data = shield.envelope, r.model.createData()
+    plants = {h: scale_inertias(r.model, h) for h in (1.0 - e, 0.9, 1.0, 1.1, 1.0 + e)}
+    rng = np.random.default_rng(3)
+    dof = np.arange(r.nv)
+    checked = 0
+    for _ in range(40):
+        q = r.random_configuration(rng)
+        v = rng.uniform(-1.0, 1.0, r.nv) * r.speed_limit(2.0)
+        tau = rng.uniform(-1.0, 1.0, r.nv) * r.effort_limit
+        a_free = np.array(pin.aba(r.model, data, q, v, np.zeros(r.nv)))
+        vn = v + np.array(pin.aba(r.model, data, q, v, tau)) * dt
+        # rows around the model's next speeds, some met with room, some already past
+        hi = vn + rng.uniform(-0.01, 0.1, r.nv)
+        lo = vn - rng.uniform(-0.01, 0.1, r.nv)
+        lo_r, hi_r = env.robust(dof, v, a_free, lo, hi)
+        inside = (vn >= lo_r) & (vn <= hi_r)
+        for h, model in plants.items():
+            vp = v + np.array(pin.aba(model, model.createData(), q, v, tau)) * dt
+            assert np.all(vp[inside] <= hi[inside] + 1e-9) and np.all(vp[inside] >= lo[inside] - 1e-9), h
+        checked += int(inside.sum())
+        # tight: a model speed on a robust upper bound puts the extreme plant on the original one
+        vf = v + a_free * dt
+        extreme = np.where(hi >= vf, 1.0 - e, 1.0 + e)
+        np.testing.assert_allclose(vf + (hi_r - vf) / extreme, hi, rtol=0, atol=1e-12)
+    assert checked > 50
+
+
+def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
+    """:func:`own_first` against a direct computation by Pinocchio's ABA: a joint is fixed at a
+    bound of the box exactly when its position row stays unmet with only its own torque moved to
+    that bound (velocity rows never fix one), and only those rows lose weight; the filter then
+    keeps the fixed torques.
+    """
+    from jointshield.shield.envelope import Rows
+    from jointshield.shield.filter import filter_torque, own_first
+    from jointshield.shield.parameters import UNREACHABLE_SHARE
+
+    r = robot("panda")
+    data = r.model.createData()
+    rng = np.random.default_rng(5)
+    dt = 1e-3
+    fixed_seen = free_seen = 0
+    for _ in range(30):
+        q = r.random_configuration(rng)
+        v = rng.uniform(-1.0, 1.0, r.nv) * r.velocity_limit
+        tau = rng.uniform(-0.5, 0.5, r.nv) * r.effort_limit
+        lower, upper = tau - 1.0, tau + 1.0
+        a = np.array(pin.aba(r.model, data, q, v, tau))
+        vn = v + a * dt
+        dof = np.arange(r.nv)
+        want = rng.uniform(-0.01, 0.01, r.nv)
+        positions = int(rng.integers(2, r.nv))  # the rest are velocity rows, never fixed
+        rows = Rows(dof, vn + want - 0.001, vn + want, np.full(r.nv, 1e6), np.ones(r.nv), positions)
+        minv = np.linalg.inv(pin.crba(r.model, data, q))
+        first = own_first(rows, vn, minv, tau, lower, upper, dt)
+        for i in dof:
+            reach = {}
+            for side, bound in (("lower", lower[i]), ("upper", upper[i])):
+                moved = tau.copy()
+                moved[i] = bound
+                reach[side] = v[i] + float(pin.aba(r.model, data, q, v, moved)[i]) * dt
+            down, up = rows.hi[i] < reach["lower"] - 1e-12, rows.lo[i] > reach["upper"] + 1e-12
+            if i >= positions:
+                down = up = False
+            assert first.fixed[i] == (down or up)
+            if down or up:
+                assert first.tau[i] == (lower[i] if down else upper[i])
+                assert first.rows.weight[i] == rows.weight[i] * UNREACHABLE_SHARE
+                fixed_seen += 1
+            else:
+                assert first.tau[i] == tau[i] and first.rows.weight[i] == rows.weight[i]
+                free_seen += 1
+        out = filter_torque(v, tau, a, rows, minv, np.array(r.effort_limit), lower, upper, dt, own=True)
+        np.testing.assert_array_equal(out.tau[first.fixed], first.tau[first.fixed])
+        assert np.all(out.tau >= lower - 1e-9) and np.all(out.tau <= upper + 1e-9)
+    assert fixed_seen > 10 and free_seen > 10
+
+
+@pytest.mark.parametrize(("cutoff", "dt"), [(100.0, 1e-3), (100.0, 4e-3), (30.0, 1e-3), (None, 1e-3)])
+def test_the_filter_lag_is_its_step_response_delay_rounded_up(cutoff: float | None, dt: float) -> None:
+    """:meth:`Actuator.lag` against the mean delay of the filter's step response, summed."""
+    r = robot("planar3")
+    state = js.Actuator(cutoff=cutoff).start(r, r.neutral(), dt, initial=np.zeros(r.nv))
+    delay = 0.0
+    for _ in range(5000):
+        delay += 1.0 - float(state(np.ones(r.nv), r.neutral())[0])
+    assert js.Actuator(cutoff=cutoff).lag(dt) == int(np.ceil(delay - 1e-6))
+
+
+def scenario_run(name: str, scenario: str, cutoff: float | None = None, **shield: object) -> tuple[float, float]:
+    """The deepest crossing [rad] and peak ``|v|/v_max`` of a rate-bench scenario, the shield
+    built with ``shield`` (its torque rate the bench's).
+    """
+    from jointshield.bench import rate, scenarios
+
+    r = robot(name)
+    sc = rate.rate_scenarios(r)[scenario]
+    tr = scenarios.torque_rate_for(r)
+    held = gravity(r, sc.q0)
+    wrapped = js.Shield(r, torque_rate=tr, **shield).wrap(sc.nominal)  # type: ignore[arg-type]
+    wrapped.reset(applied=held)
+    run = js.simulate(r, wrapped, sc.q0, sc.v0, duration=2.0, plant=sc.plant, delay=sc.delay,
+                      actuator=js.Actuator(torque_rate=tr, cutoff=cutoff), actuator_initial=held)  # fmt: skip
+    lim = r.limited
+    return max(0.0, -float(run.margin[:, lim].min())), float(np.max(np.abs(run.v[:, lim]) / r.speed_limit()[lim]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["mass0.8", "mass1.2"])
+def test_a_told_inertia_error_holds_xarm7_where_the_untold_shield_fails(scenario: str) -> None:
+    untold, untold_speed = scenario_run("xarm7", scenario)
+    told, speed = scenario_run("xarm7", scenario, inertia_error=0.2)
+    assert untold > 0.0 or untold_speed > 1.05, "the shield not told of the error did as well: the test shows nothing"
+    assert told == 0.0 and speed <= 1.05
+
+
+@pytest.mark.slow
+def test_told_the_filter_lag_panda_keeps_its_speeds() -> None:
+    """Behind libfranka's 100 Hz filter and one period of delay, the shield told only the delay
+    overshoots the velocity limit by more than 5 %; told the filter's lag too, it does not.
+    """
+    lag = js.Actuator(cutoff=100.0).lag(1e-3)
+    _, delay_only = scenario_run("panda", "delay1", cutoff=100.0, latency=1)
+    depth, told = scenario_run("panda", "delay1", cutoff=100.0, latency=1 + lag)
+    assert delay_only > 1.05
+    assert depth == 0.0 and told <= 1.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "seed"), [("ur5", 51), ("xarm7", 46), ("panda", 63), ("panda", 71)])
+def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
+    """Rate-limited soak rollouts that crossed before the rows were robust to the inertia error,
+    each joint did what it could for its own rows first, and the shield was told the filter's
+    lag.
+    """
+    from jointshield.bench import soak
+
+    result = soak.run_rollout(name, seed, rate_limited=1.0)
+    assert result.rollout.rate_limited
+    assert result.violation_depth == 0.0 and result.finite and result.rate_excess_steps == 0

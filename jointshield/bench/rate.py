@@ -12,8 +12,13 @@ and the torque applied at the start (the arm held against gravity), in these sce
 * ``vmax``: every joint at its velocity limit toward its nearest limit from 10 % of its range;
 * ``sine``: a PD tracking a sinusoid of 55 % of each range about its middle (grazing the
   limits);
-* ``mass0.8``, ``mass1.2``: the first PD on a plant with every inertia scaled;
-* ``delay1``: the first lower PD with one control period of delay.
+* ``mass0.8``, ``mass1.2``: the first PD on a plant with every inertia scaled, the shield told
+  ``inertia_error=0.2``;
+* ``delay1``: the first lower PD with one control period of delay, the shield told
+  ``latency=1``.
+
+Behind the low-pass filter (``--cutoff``) the shield is told, on top, the periods the filter
+delays the torque by (:meth:`~jointshield.Actuator.lag`: 2 for 100 Hz at 1 kHz).
 
 For each: the deepest crossing of a URDF limit [rad], the peak ``|v|/v_max``, and the periods
 whose command changed faster than the rate.
@@ -34,6 +39,7 @@ from ..robot import Robot
 from ..shield import Shield
 from ..simulation import simulate
 from .scenarios import torque_rate_for
+from .soak import INERTIA_ERROR
 
 __all__ = ["DEFAULT_ROBOTS", "RateRun", "main", "rate_scenarios", "run_scenario"]
 
@@ -58,6 +64,7 @@ class _Scenario:
     v0: np.ndarray
     plant: Robot | None = None
     delay: int = 0
+    inertia_error: float = 0.0
 
 
 def _sine(robot: Robot) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
@@ -97,7 +104,8 @@ def rate_scenarios(robot: Robot) -> dict[str, _Scenario]:
     out["sine"] = _Scenario(_sine(robot), mid, rest)
     for s in (0.8, 1.2):
         plant = Robot(scale_inertias(robot.model, s), name=f"{robot.name}×{s:g}")
-        out[f"mass{s:g}"] = _Scenario(JointPD(robot, robot.past_limit_target(0.3), 100.0, 20.0), mid, rest, plant)
+        pd = JointPD(robot, robot.past_limit_target(0.3), 100.0, 20.0)
+        out[f"mass{s:g}"] = _Scenario(pd, mid, rest, plant, inertia_error=INERTIA_ERROR)
     out["delay1"] = _Scenario(JointPD(robot, robot.past_limit_target(0.3, "lower"), 100.0, 20.0), mid, rest, None, 1)
     return out
 
@@ -110,8 +118,10 @@ def run_scenario(
     rate = torque_rate_for(robot)
     held = np.array(pin.computeGeneralizedGravity(robot.model, robot.model.createData(), sc.q0))
     controller = sc.nominal
+    actuator = Actuator(torque_rate=rate, cutoff=cutoff)
     if shielded:
-        wrapped = Shield(robot, torque_rate=rate).wrap(sc.nominal)
+        latency = sc.delay + actuator.lag(1e-3)
+        wrapped = Shield(robot, torque_rate=rate, latency=latency, inertia_error=sc.inertia_error).wrap(sc.nominal)
         wrapped.reset(applied=held)
         controller = wrapped
     traj = simulate(
@@ -122,7 +132,7 @@ def run_scenario(
         duration=duration,
         plant=sc.plant,
         delay=sc.delay,
-        actuator=Actuator(torque_rate=rate, cutoff=cutoff),
+        actuator=actuator,
         actuator_initial=held,
         stop_on_violation=not shielded,
     )

@@ -38,11 +38,12 @@ period's applied torque to :math:`R\,\Delta t` per joint (:class:`~jointshield.A
 :math:`R` from :func:`~jointshield.bench.scenarios.torque_rate_for`: 1000 N·m/s on the panda,
 5 effort limits per second elsewhere), starting from the model's :math:`g(q_0)`, in half of
 those rollouts after libfranka's 100 Hz low-pass filter (:data:`RATE_CUTOFF`). The told shield
-is then also told the rate (``torque_rate=R``) and the torque applied at the start
-(``reset(applied=g(q0))``), and the start's speeds toward a limit are bounded by the distance the
-rate-limited brake needs (:func:`~jointshield.shield.braking.stopping_distance`); ``--shield
-default`` is not told. In ``wide``, the disturbance on the command goes through the clamp with
-it. The result records the periods the actuator counted as too fast (``rate_excess_steps``)
+is then also told the rate (``torque_rate=R``), the torque applied at the start
+(``reset(applied=g(q0))``) and, behind the filter, the periods it delays the torque by on top of
+the loop's delay (:meth:`~jointshield.Actuator.lag`), and the start's speeds toward a limit are
+bounded by the distance the rate-limited brake needs
+(:func:`~jointshield.shield.braking.stopping_distance`); ``--shield default`` is not told. In
+``wide``, the disturbance on the command goes through the clamp with it. The result records the periods the actuator counted as too fast (``rate_excess_steps``)
 and the largest change of the shield's own torque over :math:`R\,\Delta t`
 (``torque_step_ratio``).
 
@@ -372,7 +373,9 @@ def run_rollout(
     """
     ro = draw_rollout(robot, seed, faults, shield_kind, rate_limited)
     r = _robot(robot)
-    shield = cached_shield(robot, ro.control_dt, ro.delay, ro.shield, ro.rate_limited and ro.shield == "told")
+    told_rate = ro.rate_limited and ro.shield == "told"
+    lag = Actuator(cutoff=ro.cutoff).lag(ro.control_dt) if told_rate else 0
+    shield = cached_shield(robot, ro.control_dt, ro.delay + lag, ro.shield, told_rate)
     rng = np.random.default_rng([seed, 1])
     q0, v0 = _start(r, shield, ro, rng)
     # a start outside the held range runs until the shield can have brought it back, and then some

@@ -49,6 +49,9 @@ class Rows(NamedTuple):
     weight: Array
     #: The speed [rad/s] the row's slack is measured in.
     unit: Array
+    #: The number of position rows (toward the held limits), which come first; the rest are
+    #: velocity-limit rows.
+    positions: int = 0
 
 
 def decayed(bound: Array, v: Array, upper: bool) -> Array:
@@ -86,6 +89,10 @@ class Envelope:
         next-step speed toward its limit also keeps the rate-limited brake's stopping distance
         within the held range, everywhere, and the velocity rows leave room to ramp the
         acceleration down (:mod:`~jointshield.shield.braking`). ``None``: no rate limit.
+    inertia_error:
+        Under a rate limit, how far the plant's masses and inertias may be from the model's, as
+        a fraction: every row then holds on every such plant (:meth:`robust`). Without a rate
+        limit it is not used.
     """
 
     def __init__(
@@ -102,6 +109,7 @@ class Envelope:
         govern_velocity: bool,
         banded: bool,
         rate_limited: RateLimitedBrake | None = None,
+        inertia_error: float = 0.0,
     ) -> None:
         self.limited = limited
         self.center = center
@@ -116,6 +124,7 @@ class Envelope:
         self.govern_velocity = govern_velocity
         self.banded = banded
         self.rate_limited = rate_limited
+        self.inertia_error = inertia_error if rate_limited is not None else 0.0
 
     def position_bounds(
         self, ql: Array, vl: Array, sig: Array, f1: Array | None, gather: GatherRate
@@ -157,14 +166,23 @@ class Envelope:
         return lo, hi
 
     def rows(
-        self, ql: Array, v: Array, sig: Array, f1: Array | None, gather: GatherRate, a: Array | None = None
+        self,
+        ql: Array,
+        v: Array,
+        sig: Array,
+        f1: Array | None,
+        gather: GatherRate,
+        a: Array | None = None,
+        a_free: Array | None = None,
     ) -> Rows:
         """The envelope as :class:`Rows`: position rows on the limited DoFs first, then
         velocity-limit rows on every DoF with a velocity limit. A row's slack is measured in
         the velocity limit (the reference speed on a joint without one), so an overspeed costs
         the same share of the limit on a light wrist as on a heavy shoulder. Under a rate limit,
         ``a`` ``(nv,)`` [rad/s²] is the acceleration of the candidate torque, where the braking
-        rows are linearised.
+        rows are linearised; with an ``inertia_error`` it needs ``a_free`` ``(nv,)``, the free
+        acceleration, and every row then holds on every plant within that error
+        (:meth:`robust`).
         """
         lo_p, hi_p = self.position_bounds(ql, v[self.limited], sig, f1, gather)
         if self.rate_limited is not None and self.govern_velocity and a is not None:
@@ -191,9 +209,28 @@ class Envelope:
                 )
             ws.append(np.full(vr.size, VELOCITY_WEIGHT if self.rate_limited is None else POSITION_WEIGHT))
             units.append(cap)
-        return Rows(
-            np.concatenate(dofs), np.concatenate(los), np.concatenate(his), np.concatenate(ws), np.concatenate(units)
-        )
+        dof, lo, hi = np.concatenate(dofs), np.concatenate(los), np.concatenate(his)
+        if self.inertia_error and a_free is not None:
+            lo, hi = self.robust(dof, v, a_free, lo, hi)
+        return Rows(dof, lo, hi, np.concatenate(ws), np.concatenate(units), int(keep.sum()))
+
+    def robust(self, dof: NDArray[np.intp], v: Array, a_free: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
+        r"""Bounds ``(lo, hi)`` on the plant's next-step speeds of the DoFs ``dof`` turned into
+        bounds on the model's that keep them on every plant :math:`h \in [1-e, 1+e]` times the
+        model (``inertia_error`` :math:`e`). Such a plant shares the model's free acceleration
+        :math:`a_f` and scales the acceleration the torque adds by :math:`1/h`, so its next speed
+        is :math:`v_f + w/h` with :math:`v_f = v + a_f\Delta t` and :math:`w` what the torque adds
+        on the model. For every :math:`h`, :math:`v_f + w/h \le b` holds exactly when
+        :math:`w \le (1 - e)(b - v_f)` for :math:`b \ge v_f` and :math:`w \le (1 + e)(b - v_f)`
+        for :math:`b < v_f` (and the mirror image for ``lo``).
+        """
+        e = self.inertia_error
+        vf = v[dof] + a_free[dof] * self.control_dt
+        with np.errstate(invalid="ignore"):
+            up, down = hi - vf, lo - vf
+            hi = np.where(np.isfinite(hi), vf + up * np.where(up >= 0.0, 1.0 - e, 1.0 + e), hi)
+            lo = np.where(np.isfinite(lo), vf + down * np.where(down <= 0.0, 1.0 - e, 1.0 + e), lo)
+        return lo, hi
 
     def _toward(self, ql: Array, v: Array, a: Array) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
         """Per limited DoF: the distance to the held limit ahead [rad], and the next-step speed
@@ -222,11 +259,18 @@ class Envelope:
         bound = np.where(watch, bound, np.inf)
         return np.where(upper_side, lo, np.maximum(lo, -bound)), np.where(upper_side, np.minimum(hi, bound), hi)
 
-    def holds(self, ql: Array, v: Array, a: Array) -> bool:
+    def holds(self, ql: Array, v: Array, a: Array, a_free: Array | None = None) -> bool:
         """Under a rate limit: whether the next-step state under the acceleration ``a``
         ``(nv,)`` keeps every braking and velocity row (the shield may then send its torque
-        unchanged).
+        unchanged); with an ``inertia_error`` and the free acceleration ``a_free``, on the
+        lightest and the heaviest plant within it (:meth:`robust`).
         """
+        if self.inertia_error and a_free is not None:
+            e = self.inertia_error
+            return all(self._holds(ql, v, a_free + (a - a_free) / h) for h in (1.0 - e, 1.0 + e))
+        return self._holds(ql, v, a)
+
+    def _holds(self, ql: Array, v: Array, a: Array) -> bool:
         brake = self.rate_limited
         assert brake is not None
         dt = self.control_dt

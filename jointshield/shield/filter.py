@@ -16,10 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .envelope import Rows
+from .parameters import UNREACHABLE_SHARE
 
 Array = NDArray[np.float64]
 
-__all__ = ["Filtered", "filter_torque", "soft_rows_least_squares"]
+__all__ = ["Filtered", "OwnFirst", "filter_torque", "own_first", "soft_rows_least_squares"]
 
 
 class Filtered(NamedTuple):
@@ -59,6 +60,44 @@ def soft_rows_least_squares(A: Array, w: Array, bl: Array, bu: Array) -> Array:
     return np.clip(np.asarray(res.x[:n], dtype=float), lo[:n], hi[:n])
 
 
+class OwnFirst(NamedTuple):
+    """What :func:`own_first` decides."""
+
+    #: The torque [N·m] with the joints it fixes at their bound.
+    tau: Array
+    #: Which DoFs it fixes, ``(nv,)``.
+    fixed: NDArray[np.bool_]
+    #: The rows, those it gives up on reweighted.
+    rows: Rows
+
+
+def own_first(
+    rows: Rows, vn: Array, minv: Array, tau: Array, lower: Array, upper: Array, control_dt: float
+) -> OwnFirst:
+    r"""Each limited joint first does what it can for its own position row. A position row its
+    own DoF cannot meet this step even at the bound of the box ``[lower, upper]`` (its next-step
+    speed ``vn`` under ``tau`` moved by :math:`(M^{-1})_{ii}\,\Delta t` times the torque left to
+    that bound, the other torques held; a rate limit's box is narrow) fixes that DoF's torque at
+    that bound, and keeps only ``UNREACHABLE_SHARE`` of its weight: the filter then does not buy
+    the speed that joint lacks with the other joints' torques through the inertia coupling, at
+    the price of their own rows. Velocity-limit rows stay with the filter: where the inertia
+    couples two joints strongly (two aligned continuous joints, a near-singular :math:`M`),
+    fixing each at a bound of its own pumps their common motion.
+    """
+    dof = rows.dof
+    gain = np.diag(minv)[dof] * control_dt
+    position = np.arange(dof.size) < rows.positions
+    down = position & (rows.hi < vn + gain * (lower - tau)[dof])
+    up = position & (rows.lo > vn + gain * (upper - tau)[dof])
+    target, fixed = tau.copy(), np.zeros(tau.size, dtype=bool)
+    for k in np.flatnonzero(down | up)[::-1]:  # the first row of a DoF decides
+        i = dof[k]
+        target[i] = lower[i] if down[k] else upper[i]
+        fixed[i] = True
+    weight = np.where(down | up, rows.weight * UNREACHABLE_SHARE, rows.weight)
+    return OwnFirst(target, fixed, rows._replace(weight=weight))
+
+
 def filter_torque(
     v: Array,
     tau: Array,
@@ -69,25 +108,33 @@ def filter_torque(
     lower: Array,
     upper: Array,
     control_dt: float,
+    own: bool = False,
 ) -> Filtered:
     r"""The torque nearest to ``tau`` within the box ``[lower, upper]`` [N·m] (the effort limits,
     and a rate limit's reach from the last torque) whose next-step speeds
     :math:`v + \ddot q\,\Delta t` stay inside ``rows``; ``a`` is the acceleration under ``tau``
     and changes by :math:`M^{-1}\Delta\tau`. Torques are measured in units of ``scale`` (the
-    effort limits, 1 where a DoF has none).
+    effort limits, 1 where a DoF has none). With ``own``, each joint first does what it can for
+    its own rows (:func:`own_first`) and the rest is solved over the other torques.
     """
-    n, r = v.size, rows.dof.size
+    r = rows.dof.size
     dof, unit = rows.dof, rows.unit
     tau0 = np.minimum(np.maximum(tau, lower), upper)
     a0 = a + minv @ (tau0 - tau)
+    free = np.arange(v.size)
+    if own:
+        first = own_first(rows, v[dof] + a0[dof] * control_dt, minv, tau0, lower, upper, control_dt)
+        a0 = a0 + minv @ (first.tau - tau0)
+        tau0, rows, free = first.tau, first.rows, np.flatnonzero(~first.fixed)
     vn = v[dof] + a0[dof] * control_dt
+    n, sc = free.size, scale[free]
     A = np.zeros((r, n + r))
-    A[:, :n] = (control_dt / unit)[:, None] * minv[dof] * scale
+    A[:, :n] = (control_dt / unit)[:, None] * minv[np.ix_(dof, free)] * sc
     A[:, n:] = -np.eye(r)
     H = np.ones(n + r)
     H[n:] = rows.weight
-    bu = np.concatenate([(upper - tau0) / scale, (rows.hi - vn) / unit])
-    bl = np.concatenate([(lower - tau0) / scale, (rows.lo - vn) / unit])
+    bu = np.concatenate([(upper - tau0)[free] / sc, (rows.hi - vn) / unit])
+    bl = np.concatenate([(lower - tau0)[free] / sc, (rows.lo - vn) / unit])
     x, _, flag, _ = daqp.solve(
         np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
     )
@@ -95,5 +142,6 @@ def filter_torque(
     if flag != 1 or not np.all(np.isfinite(x)):
         x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
         solver = "bvls"
-    dtau = scale * np.asarray(x[:n], dtype=float)
+    dtau = np.zeros(v.size)
+    dtau[free] = sc * np.asarray(x[:n], dtype=float)
     return Filtered(tau0 + dtau, a0 + minv @ dtau, solver)

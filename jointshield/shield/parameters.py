@@ -49,6 +49,7 @@ __all__ = [
     "RECOVERY_SHARE",
     "SIGMA_MAX",
     "ShieldParameters",
+    "UNREACHABLE_SHARE",
     "VELOCITY_WEIGHT",
     "brake_acceleration",
     "braking_distance",
@@ -100,6 +101,10 @@ ACCELERATION_SAFETY = 1.5
 BRAKING_WATCH = 0.5
 #: Share of a joint's own rate-limited jerk the braking analysis counts on.
 JERK_SHARE = 0.25
+#: Share of its weight a filter row keeps once its own joint's torque, at the bound of a rate
+#: limit's box, cannot meet it this step (the filter's ``own_first``): the other joints' rows
+#: come first.
+UNREACHABLE_SHARE = 1e-2
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9
 

@@ -313,6 +313,7 @@ class Shield:
             None
             if self.torque_rate is None
             else RateLimitedBrake(np.array(p.brake_acceleration[iv]), np.array(p.braking_jerk), halfrange),
+            inertia_error,
         )
         self._m_ref = m_max
         self._margin = np.array(p.margin[iv])
@@ -381,6 +382,14 @@ class Shield:
             return self._a_brake + e * np.abs(self._a_brake + toward)
 
         return rate
+
+    def _free(self, q: Array, v: Array) -> Array | None:
+        """The model's free acceleration (zero torque) [rad/s²] where the envelope makes its rows
+        hold on every plant within the ``inertia_error`` (under a rate limit), else ``None``.
+        """
+        if not self.envelope.inertia_error:
+            return None
+        return self.dynamics.forward(q, v, np.zeros(self.robot.nv))
 
     # ------------------------------------------------------------------ public API
     def acceleration(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
@@ -492,7 +501,7 @@ class Shield:
         cap = self.envelope.speed_limit
         if box is not None and self.govern_velocity:
             a = self.dynamics.forward(q, v, tau_c)
-            return tau_c if self.envelope.holds(q[self._iq], v, a) else None
+            return tau_c if self.envelope.holds(q[self._iq], v, a, self._free(q, v)) else None
         if not self.govern_velocity or not vr.size:
             return tau_c
         if not (np.abs(v[vr]) + self._a_bound[vr] * self.control_dt > cap[vr]).any():
@@ -526,7 +535,7 @@ class Shield:
         tau_in = self._input(tau, v[iv], sig, f1)
         solve = self.dynamics.dense if dense else self.dynamics.fast
         tau_out, a = solve(q, v, tau_in, f1, f2)
-        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v), a)
+        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v), a, self._free(q, v))
         vn = v[rows.dof] + a[rows.dof] * self.control_dt
         lower, upper = self._box if box is None else box
         if box is None:
@@ -535,7 +544,9 @@ class Shield:
             outside = bool(((tau_out < lower) | (tau_out > upper)).any())
         if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
             minv = self.dynamics.inverse_mass(q, dense)
-            tau_out, a, _ = filter_torque(v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt)
+            tau_out, a, _ = filter_torque(
+                v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, own=box is not None
+            )
         if box is not None:
             np.minimum(np.maximum(tau_out, lower, out=tau_out), upper, out=tau_out)
         elif self.clip:
