@@ -6,7 +6,7 @@ Every subcommand returns an exit status; errors raised as
 This module builds every argument parser of the package, one function per command line:
 :func:`main_parser` (``jointshield``), :func:`view_parser` (``jointshield view``),
 :func:`bench_parser` (``jointshield bench``, ``python -m jointshield.bench``) and the parsers of
-``python -m jointshield.bench.soak``, ``.recovery``, ``.faults`` and ``.step_cost``. The tools
+``python -m jointshield.bench.soak``, ``.recovery``, ``.faults``, ``.report`` and ``.step_cost``. The tools
 import it in their ``main``; it imports them only inside the functions that need them.
 """
 
@@ -40,6 +40,7 @@ __all__ = [
     "main_parser",
     "rate_parser",
     "recovery_parser",
+    "report_parser",
     "run_tool",
     "soak_parser",
     "step_cost_parser",
@@ -362,7 +363,19 @@ def bench_parser(prog: str | None = None) -> argparse.ArgumentParser:
         "methods still running past it are recorded with status 'timeout'",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _scheduler_option(parser)
     return parser
+
+
+def _scheduler_option(parser: argparse.ArgumentParser) -> None:
+    """``--scheduler``: run on Dask distributed (:mod:`jointshield.bench.cluster`)."""
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on Dask distributed: a scheduler address (tcp://host:8786) or 'local' for a local cluster "
+        "of --jobs worker processes (default: this machine's process pool, no Dask)",
+    )
 
 
 def _summary(module: ModuleType) -> str:
@@ -397,6 +410,16 @@ def soak_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--list", action="store_true", help="print every violating or non-finite rollout, and every start excursion"
     )
+    _scheduler_option(parser)
+    return parser
+
+
+def report_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.report`` (:func:`jointshield.bench.report.main`)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m jointshield.bench.report", description="Print the headline table of a benchmark run."
+    )
+    parser.add_argument("results", type=Path, help="the run's results.csv")
     return parser
 
 

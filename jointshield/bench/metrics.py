@@ -1,8 +1,17 @@
 r"""Metrics of a rollout and of a cell (robot × scenario × method), and the viability grid.
 
 All metrics read a :class:`~jointshield.Trajectory`, the robot and the band mask; none of them
-knows how the torque was produced. Besides the crossings, effort, chatter and transparency of
+knows how the torque was produced. Besides the crossings, effort and chatter of
 :class:`RolloutMetrics`:
+
+Transparency (:func:`mid_range`)
+    How far the command strays from the nominal torque where a safety layer has no business
+    acting: over the *mid-range* samples, those at which every limited joint is outside its band
+    and below its velocity limit, ``transparency_nm`` is the largest
+    :math:`|\mathrm{clip}(\tau_{k,i}) - \mathrm{clip}(\tau^{nom}_{k,i})|` [N·m] over every joint
+    (both clipped to the effort limits, as the plant clips them: a command past them that the
+    plant would clip to the same torque is no intervention) and ``transparency`` the largest such
+    difference over the joint's effort limit. Both are 0 when no sample is mid-range.
 
 Torque rate (:func:`torque_steps`)
     ``max_torque_step``: the largest change :math:`|\tau_{k,i} - \tau_{k-1,i}|` [N·m] of the
@@ -48,6 +57,7 @@ __all__ = [
     "ViabilityState",
     "aggregate",
     "brake_controller",
+    "mid_range",
     "rollout_metrics",
     "torque_steps",
     "viability_grid",
@@ -78,8 +88,8 @@ class RolloutMetrics:
         Largest per-step ``|Δtau_i| / effort_i`` over the steps at which joint ``i`` is in its band
         at both ends of the step (0 when never in a band).
     transparency:
-        Largest ``|tau_i - clip(tau_nom,i)| / effort_i`` over the steps at which every joint is
-        outside its band (0 when there are none).
+        Largest ``|clip(tau_i) - clip(tau_nom,i)| / effort_i`` over the mid-range steps, every limited
+        joint outside its band and below its velocity limit (0 when there are none).
     max_torque_step:
         Largest per-period change of the command [N·m] (see the module docstring).
     torque_step_ratio:
@@ -90,6 +100,8 @@ class RolloutMetrics:
         Periods of wrong-way motion outside every band (see the module docstring).
     wrong_band:
         Joints pushed toward one limit that entered the band of the other.
+    transparency_nm:
+        Largest ``|clip(tau_i) - clip(tau_nom,i)|`` [N·m] over the mid-range steps (0 when there are none).
     """
 
     violated: bool
@@ -103,6 +115,19 @@ class RolloutMetrics:
     rate_excess_steps: int = -1
     wrong_way: int = 0
     wrong_band: int = 0
+    transparency_nm: float = 0.0
+
+
+def mid_range(robot: Robot, q: Array, v: Array, band: Array) -> NDArray[np.bool_]:
+    """The mid-range samples ``(N,)`` of configurations ``q`` ``(N, nq)`` [rad] and velocities
+    ``v`` ``(N, nv)`` [rad/s]: every limited joint more than its ``band`` ``(nv,)`` [rad] from
+    both limits and slower than its velocity limit (no limit where the robot has none).
+    """
+    lim = robot.limited
+    x = q[:, robot.q_index[lim]]
+    outside = (x - robot.lower[lim] >= band[lim]) & (robot.upper[lim] - x >= band[lim])
+    slow = np.abs(v[:, lim]) < robot.speed_limit()[lim]
+    return np.asarray((outside & slow).all(axis=1), dtype=bool)
 
 
 def torque_steps(
@@ -200,7 +225,9 @@ def rollout_metrics(
         if both.any():
             chatter = float(d[both].max())
     free = np.asarray(~inband.any(axis=1), dtype=bool)
-    transparency = float((np.abs(tau - nom)[free] / eff).max()) if free.any() else 0.0
+    mid = mid_range(robot, q, traj.v[:-1], band) & np.all(np.isfinite(tau - nom), axis=1)
+    off = np.abs(np.clip(tau, -eff, eff) - nom)[mid]
+    transparency = float((off / eff).max()) if off.size else 0.0
     step, ratio = torque_steps(tau, float(traj.meta.get("control_dt", 1e-3)), torque_rate, initial)
     valid = np.all(np.isfinite(traj.tau_nominal[:-1]), axis=1)
     nominal = traj.tau_nominal[:-1][valid]
@@ -218,6 +245,7 @@ def rollout_metrics(
         rate_excess_steps=int(excess),
         wrong_way=wrong_way(traj.v[:-1][valid], nominal, free[valid]),
         wrong_band=wrong_band(nominal[:, lim], in_lo, in_up),
+        transparency_nm=float(off.max()) if off.size else 0.0,
     )
 
 
@@ -235,6 +263,7 @@ def aggregate(metrics: Sequence[RolloutMetrics]) -> dict[str, float | int]:
             "peak_effort": math.nan,
             "chatter": math.nan,
             "transparency": math.nan,
+            "transparency_nm": math.nan,
             "rate_excess_steps": math.nan,
             "max_torque_step": math.nan,
             "torque_step_ratio": math.nan,
@@ -251,6 +280,7 @@ def aggregate(metrics: Sequence[RolloutMetrics]) -> dict[str, float | int]:
         "peak_effort": max(m.peak_effort for m in metrics),
         "chatter": max(m.chatter for m in metrics),
         "transparency": max(m.transparency for m in metrics),
+        "transparency_nm": max(m.transparency_nm for m in metrics),
         "rate_excess_steps": sum(excess) if excess else math.nan,
         "max_torque_step": max(m.max_torque_step for m in metrics),
         "torque_step_ratio": max(ratios) if ratios else math.nan,

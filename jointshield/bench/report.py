@@ -1,20 +1,49 @@
-"""The Markdown report of a benchmark run: tables from ``results.csv``, package versions and CPU."""
+"""The Markdown report of a benchmark run: tables from ``results.csv``, package versions and CPU.
+
+``python -m jointshield.bench.report DIR/results.csv`` prints the headline table of a run
+(:func:`headline_table`: one row per method and rate) as Markdown, for the README to quote.
+"""
 
 from __future__ import annotations
 
 import importlib.metadata
 import os
 import platform
+import statistics
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from .baselines import METHODS
+from .runner import KILL_GRACE
 from .scenarios import SCENARIOS
 
-__all__ = ["cpu_name", "format_report", "versions", "write_report"]
+__all__ = ["cpu_name", "format_report", "headline_table", "main", "versions", "write_report"]
 
-PACKAGES = ("pin", "example-robot-data", "numpy", "scipy", "qpsolvers", "daqp", "jointshield")
+PACKAGES = ("pin", "example-robot-data", "numpy", "scipy", "qpsolvers", "daqp", "dask", "distributed", "jointshield")
+#: How to run the suite and the soak on a cluster (a section of every report).
+CLUSTER_NOTE = (
+    "The suite and the soak run on Dask distributed with `--scheduler ADDRESS`. On one machine, "
+    "`dask scheduler` (it listens on port 8786); on every machine that has the project installed "
+    "(`pip install '.[bench]'`, the same versions), `dask worker tcp://HOST:8786 --nthreads 1 --nworkers N`; "
+    "then `python -m jointshield.bench --scheduler tcp://HOST:8786 --out DIR` (or "
+    "`python -m jointshield.bench.soak --scheduler tcp://HOST:8786 …`) on any machine that reaches the "
+    "scheduler. The suite's rows stream into the same resumable `DIR/results.csv` as a local run, so a run "
+    "stopped on one cluster resumes on another or locally; the soak prints the summary a local run prints. "
+    "`--scheduler local` starts a local cluster of `--jobs` worker processes; without `--scheduler` both "
+    "use their own process pool and need no Dask. Task budgets hold on the workers: a method past its share "
+    f"is stopped there, and a worker still running a task {KILL_GRACE:g} s past its budget is restarted "
+    "through its nanny and the task recorded as `timeout`."
+)
+#: The legend of the headline table.
+HEADLINE_LEGEND = (
+    "Per method and control rate, over every robot and scenario but the viability grid: rollouts that "
+    "crossed a limit / rollouts; peak |τ|/effort; in the `rate_limited` scenario, the periods whose command "
+    "changed faster than the clamp's rate R and the largest |Δτ| over R·dt; transparency = largest "
+    "|clip(τ) − clip(τ_nom)| over mid-range states (every limited joint outside its band and below its velocity "
+    "limit), as a share of the joint's effort and in N·m; step cost = median over the cells of the filter's "
+    "time per control period over one bare `pin.aba` timed in the same process."
+)
 
 
 def cpu_name() -> str:
@@ -90,6 +119,49 @@ RATE_LEGEND = (
 )
 
 
+def _values(rows: Sequence[dict[str, str]], col: str) -> list[float]:
+    return [float(r[col]) for r in rows if r.get(col, "") != ""]
+
+
+def headline_table(rows: Sequence[dict[str, str]]) -> str:
+    """The headline table of a run's rows (``results.csv``) as Markdown: one row per method and
+    control rate with violations, peak effort, torque rate, transparency and step cost as a ratio
+    to ``pin.aba`` (:data:`HEADLINE_LEGEND`); cells that did not run (``timeout``, ``error``) are
+    left out and counted.
+    """
+    cells = [r for r in rows if r["scenario"] not in ("-", "viability")]
+    methods = [m for m in METHODS if any(r["method"] == m for r in cells)]
+    methods += sorted({r["method"] for r in cells} - set(methods))
+    rates = sorted({r["rate_hz"] for r in cells}, key=lambda x: -float(x))
+    L = [
+        "| method | rate [Hz] | violations | peak effort | rate-excess periods | max abs(Δτ) / (R·dt) "
+        "| transparency / effort | transparency [N·m] | step / aba | cells not run |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for rate in rates:
+        for m in methods:
+            rs = [r for r in cells if r["method"] == m and r["rate_hz"] == rate]
+            ok = [r for r in rs if r["status"] == "ok"]
+            if not ok:
+                continue
+            viol, n = int(sum(_values(ok, "violations"))), int(sum(_values(ok, "rollouts")))
+            limited = [r for r in ok if r["scenario"] == "rate_limited"]
+            ratio = _values(limited, "torque_step_ratio")
+            steps = _values(ok, "step_ratio")
+
+            def worst(col: str, ok: list[dict[str, str]] = ok) -> str:
+                vals = _values(ok, col)
+                return _f(str(max(vals))) if vals else "–"
+
+            L.append(
+                f"| {m} | {float(rate):g} | {f'**{viol}/{n}**' if viol else f'0/{n}'} | {worst('peak_effort')} "
+                f"| {_total(limited, 'rate_excess_steps') if limited else '–'} | {_f(str(max(ratio))) if ratio else '–'} "
+                f"| {worst('transparency')} | {worst('transparency_nm')} "
+                f"| {f'{statistics.median(steps):.1f}' if steps else '–'} | {len(rs) - len(ok)} |"
+            )
+    return "\n".join(L)
+
+
 def _total(rows: Sequence[dict[str, str]], col: str) -> str:
     """The sum of an integer column over ``rows`` ("–" when none has a value)."""
     vals = [int(float(r[col])) for r in rows if r.get(col, "") != ""]
@@ -140,15 +212,18 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
     cell = {(r["robot"], r["scenario"], r["method"], r["rate_hz"]): r for r in ok}
     scen = [s for s in [*SCENARIOS, "viability"] if any(r["scenario"] == s for r in ok)]
     kind = "quick suite (`--quick`)" if meta.get("quick") else "default suite"
+    where = (
+        f"on Dask (`--scheduler {meta['scheduler']}`) with {meta.get('jobs')} workers"
+        if meta.get("scheduler")
+        else f"with {meta.get('jobs')} processes"
+    )
     L = [
         "# jointshield benchmark",
         "",
         f"The {kind}: {len(robots)} robots × {len(scen)} scenarios × {len(methods)} methods at "
         f"{', '.join(f'{float(x):g} Hz' for x in rates)}; every method runs on the same rollouts "
         "(zero-order hold, plant clipped to its effort limits). "
-        f"Wall time of the last run: {meta.get('elapsed_s', float('nan')):.0f} s with {meta.get('jobs')} processes"
-        + _budget(ok, meta)
-        + ".",
+        f"Wall time of the last run: {meta.get('elapsed_s', float('nan')):.0f} s {where}" + _budget(ok, meta) + ".",
         "",
         "Regenerate with `python -m jointshield.bench" + (" --quick" if meta.get("quick") else "") + " --out DIR`. "
         "Each robot × scenario × rate task has a wall-clock budget (`--task-timeout`); a method still running "
@@ -159,6 +234,7 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
     ]
     for m, note in meta.get("method_notes", {}).items():
         L.append(f"- `{m}`: {note}")
+    L += ["", "## Headline", "", HEADLINE_LEGEND, "", headline_table(ok)]
     L += ["", "## Scenarios", ""]
     for s in scen:
         desc = (
@@ -191,13 +267,14 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
             f"## Per robot and method at {float(rate):g} Hz (all scenarios)",
             "",
             "Deepest violation [rad]; smallest margin / range; peak |τ|/effort; chatter = largest per-step "
-            "|Δτ|/effort in a band; transparency = largest |τ − clip(τ_nom)|/effort with every joint outside its band; "
+            "|Δτ|/effort in a band; transparency = largest |clip(τ) − clip(τ_nom)|/effort and [N·m] with every limited joint "
+            "outside its band and below its velocity limit; "
             "step cost of the filter [µs] and its ratio to one bare `pin.aba` (timed in the worker processes); "
             "viability coverage = held / viable states. " + WRONG_WAY_LEGEND,
             "",
             "| robot | method | violations | deepest [rad] | min margin | peak effort | chatter | transparency "
-            "| wrong-way | far band | step [µs] | / aba | coverage |",
-            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| [N·m] | wrong-way | far band | step [µs] | / aba | coverage |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for rb in robots:
             for m in methods:
@@ -224,7 +301,8 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
                 vtxt = f"**{viol}/{n}**" if viol else f"0/{n}"
                 L.append(
                     f"| {rb} | {m} | {vtxt} | {mx('depth_rad')} | {mx('min_norm_margin', fn=min)} | {mx('peak_effort')} "
-                    f"| {mx('chatter')} | {mx('transparency')} | {_total(sc, 'wrong_way')} | {_total(sc, 'wrong_band')} "
+                    f"| {mx('chatter')} | {mx('transparency')} | {mx('transparency_nm')} "
+                    f"| {_total(sc, 'wrong_way')} | {_total(sc, 'wrong_band')} "
                     f"| {step:.1f} | {step / aba:.1f} | {cov} |"
                 )
     L += _rate_limited(ok, methods, robots, rates)
@@ -248,6 +326,7 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
         L.append(f"- {r['robot']}: {r['note']}")
     for r in errors:
         L.append(f"- {r['robot']}/{r['scenario']}/{r['method']}@{r['rate_hz']} Hz: {r['status']}: {r['note']}")
+    L += ["", "## Running on a cluster", "", CLUSTER_NOTE]
     L += ["", "## Environment", "", f"- CPU: {cpu_name()}"]
     for k, v in versions().items():
         L.append(f"- {k}: {v}")
@@ -259,3 +338,23 @@ def write_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], path: Pat
     """Write :func:`format_report` to ``path``; returns the path."""
     path.write_text(format_report(rows, meta, suite))
     return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the headline table of a ``results.csv``; returns the exit status."""
+    from ..cli import report_parser
+    from ..errors import ConfigurationError
+    from .runner import load_results
+
+    args = report_parser().parse_args(None if argv is None else list(argv))
+    rows = load_results(args.results)
+    if not rows:
+        raise ConfigurationError(f"{args.results} has no rows (is it the results.csv of a benchmark run?)")
+    print(headline_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    from ..cli import run_tool
+
+    raise SystemExit(run_tool(main, "python -m jointshield.bench.report"))

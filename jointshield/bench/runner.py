@@ -2,7 +2,10 @@
 in parallel processes, with resumable results in one CSV file.
 
 ``python -m jointshield.bench [--quick] [--robots …] [--scenarios …] [--rates …] [--out DIR]
-[--jobs N] [--task-timeout SECONDS]``
+[--jobs N] [--task-timeout SECONDS] [--scheduler ADDRESS]``
+
+With ``--scheduler`` the tasks run on Dask distributed instead of this machine's process pool
+(:mod:`jointshield.bench.cluster`); the rows go into the same ``results.csv`` either way.
 
 A *task* is one robot × scenario × rate, run for every method; it writes one row per method.
 The ``status`` of a row is ``ok``, ``timeout`` (the task ran out of its wall-clock budget, see
@@ -30,6 +33,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -65,6 +69,7 @@ __all__ = [
     "TASK_TIMEOUT",
     "Task",
     "default_robots",
+    "failed_rows",
     "load_results",
     "main",
     "run_suite",
@@ -85,6 +90,7 @@ COLUMNS = (
     "peak_effort",
     "chatter",
     "transparency",
+    "transparency_nm",
     "rate_excess_steps",
     "max_torque_step",
     "torque_step_ratio",
@@ -495,6 +501,11 @@ def _cpus() -> int:
         return os.cpu_count() or 1
 
 
+def failed_rows(task: Task, status: str, note: str) -> list[dict[str, str]]:
+    """One row per method of ``task`` with ``status`` (``timeout`` or ``error``) and ``note``."""
+    return [_row(task, m, status=status, note=note.replace("\n", " ")) for m in task.methods]
+
+
 def _timeout_rows(task: Task, note: str) -> list[dict[str, str]]:
     return [_row(task, m, status="timeout", note=note) for m in task.methods]
 
@@ -596,6 +607,7 @@ def run_suite(
     jobs: int | None = None,
     progress: bool = True,
     task_timeout: float = TASK_TIMEOUT,
+    scheduler: str | None = None,
 ) -> tuple[list[dict[str, str]], dict[str, Any]]:
     """Run the suite into ``out/results.csv`` (rows already there are skipped); returns every
     row of the file and the run's metadata (also written to ``out/run.json``).
@@ -612,7 +624,11 @@ def run_suite(
         Print a progress bar on stderr.
     task_timeout:
         Wall-clock budget of one task [s] (``math.inf``: none); see :func:`run_task` and
-        :func:`_execute` for what happens past it.
+        :func:`execute_tasks` for what happens past it.
+    scheduler:
+        ``None``: this machine's process pool (:func:`execute_tasks`); ``"local"`` or a Dask
+        scheduler address (``tcp://host:8786``): on Dask distributed, ``jobs`` sizing the local
+        cluster (:mod:`jointshield.bench.cluster`).
     """
     if not task_timeout > 0.0:
         raise ConfigurationError(f"task_timeout must be > 0 [s]; got {task_timeout!r}")
@@ -649,19 +665,23 @@ def run_suite(
                     writer.write(skipped)
                     if not all(k in done for k in task.keys()):
                         tasks.append(task)
-        n = len(tasks)
-        if progress:
-            print(f"{n} tasks ({len(done)} rows already in {path}), {workers} processes", file=sys.stderr)
-        for i, (t, rows) in enumerate(execute_tasks(tasks, workers), 1):
-            writer.write(r for r in rows if _key(r) not in done)
+        with _executor(tasks, workers, scheduler) as (results, where):
+            workers = where if scheduler else workers
+            n = len(tasks)
             if progress:
-                _progress(i, n, t, time.perf_counter() - t0)
+                on = f" on Dask ({scheduler})" if scheduler else ""
+                print(f"{n} tasks ({len(done)} rows already in {path}), {workers} processes{on}", file=sys.stderr)
+            for i, (t, rows) in enumerate(results, 1):
+                writer.write(r for r in rows if _key(r) not in done)
+                if progress:
+                    _progress(i, n, t, time.perf_counter() - t0)
     finally:
         writer.close()
     elapsed = time.perf_counter() - t0
     meta: dict[str, Any] = {
         "elapsed_s": elapsed,
         "jobs": workers,
+        "scheduler": scheduler,
         "quick": suite.quick,
         "tasks_run": len(tasks),
         "task_timeout_s": task_timeout if math.isfinite(task_timeout) else None,
@@ -669,6 +689,22 @@ def run_suite(
     }
     (out / "run.json").write_text(json.dumps(meta, indent=2))
     return load_results(path), meta
+
+
+@contextmanager
+def _executor(
+    tasks: Sequence[Task], workers: int, scheduler: str | None
+) -> Iterator[tuple[Iterator[tuple[Task, list[dict[str, str]]]], int]]:
+    """The ``(task, rows)`` of ``tasks`` as they end, and the number of workers running them:
+    this machine's pool, or the Dask cluster of ``scheduler`` (connected only when there are tasks).
+    """
+    if scheduler is None or not tasks:
+        yield execute_tasks(tasks, workers), workers
+        return
+    from .cluster import connect, execute_on_cluster, worker_count
+
+    with connect(scheduler, workers) as client:
+        yield execute_on_cluster(client, tasks), worker_count(client)
 
 
 def _progress(i: int, n: int, task: Task, elapsed: float) -> None:
@@ -704,7 +740,12 @@ def main(argv: Sequence[str] | None = None, *, prog: str | None = None) -> int:
     from .report import write_report
 
     rows, meta = run_suite(
-        suite, args.out, jobs=args.jobs, progress=not args.no_progress, task_timeout=args.task_timeout
+        suite,
+        args.out,
+        jobs=args.jobs,
+        progress=not args.no_progress,
+        task_timeout=args.task_timeout,
+        scheduler=args.scheduler,
     )
     report = write_report(rows, meta, args.out / "report.md", suite)
     print(f"results: {args.out / 'results.csv'}\nreport:  {report}")

@@ -2,7 +2,9 @@ r"""Soak test: randomised adversarial rollouts of the shield per arm.
 
 Run ``python -m jointshield.bench.soak --robots panda ur5 ur10 xarm7 --rollouts 10000 --jobs N --seed S``;
 replay one rollout with ``--robots ROBOT --replay SEED`` (the seed printed for it, with the same
-``--faults`` and ``--shield``).
+``--faults`` and ``--shield``). ``--scheduler tcp://host:8786`` runs the rollouts on a Dask
+cluster (``--scheduler local``: a local one of ``--jobs`` processes; see
+:mod:`jointshield.bench.cluster`), with the same results as the local processes.
 
 Each rollout (0.3–1 s; longer when it starts outside the held range, see below) draws from its
 own seed: a start with every limited joint inside, near (in its band), exactly on, or beyond (up
@@ -85,6 +87,7 @@ __all__ = [
     "main",
     "return_time",
     "run_rollout",
+    "run_rollouts",
     "scaled_plant",
 ]
 
@@ -475,6 +478,31 @@ def _job(args: tuple[str, int, str, str, float]) -> RolloutResult:
     return run_rollout(*args)
 
 
+#: Rollouts handed to a worker at a time.
+CHUNK = 8
+
+
+def run_rollouts(
+    tasks: Sequence[tuple[str, int, str, str, float]], jobs: int = 1, scheduler: str | None = None
+) -> list[RolloutResult]:
+    """:func:`run_rollout` of each ``(robot, seed, faults, shield_kind, rate_limited)`` in
+    ``tasks``, in order: in this process (``jobs`` 1), in ``jobs`` forked processes, or on Dask
+    distributed (``scheduler``: an address or ``"local"`` for a local cluster of ``jobs``
+    processes, see :mod:`jointshield.bench.cluster`). Every way gives the same results.
+    """
+    if jobs < 1:
+        raise ConfigurationError(f"jobs must be >= 1; got {jobs}")
+    if scheduler is not None:
+        from .cluster import connect, map_on_cluster
+
+        with connect(scheduler, jobs) as client:
+            return map_on_cluster(client, _job, list(tasks), chunk=CHUNK)
+    if jobs == 1:
+        return [_job(t) for t in tasks]
+    with multiprocessing.get_context("fork").Pool(jobs) as pool:
+        return pool.map(_job, tasks, chunksize=CHUNK)
+
+
 def summarise(results: Sequence[RolloutResult]) -> str:
     """One Markdown table row per robot: counts and worst cases."""
     lines = [
@@ -527,11 +555,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name in args.robots
         for i in range(args.rollouts)
     ]
-    if args.jobs == 1:
-        results = [_job(t) for t in tasks]
-    else:
-        with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
-            results = pool.map(_job, tasks, chunksize=8)
+    results = run_rollouts(tasks, args.jobs, args.scheduler)
     print(summarise(results))
     failures = [r for r in results if not r.finite or r.violation_depth > 0.0]
     excursions = [r for r in results if r.start_excursion > 0.0]
