@@ -29,7 +29,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .maps import BoxBarrier, LogHalfPlane, LogOutsideDisk, MapSet, MovingHalfPlane, ProperMap, StripBarrier, ZMap
     from .robot import EXAMPLE_ROBOTS, Robot, example_robot_data_dir
     from .shield import Shield, ShieldedController, ShieldParameters
-    from .simulation import ContinuousResult, simulate, simulate_continuous
+    from .simulation import ContinuousResult, PhysicsEngine, simulate, simulate_continuous
     from .trajectory import Trajectory
     from .viz.html import ExportResult, export_html
     from .viz.plot import plot
@@ -66,6 +66,7 @@ _EXPORTS = {
     "MapSet": "maps",
     "MovingHalfPlane": "maps",
     "OutsideLimitsError": "errors",
+    "PhysicsEngine": "simulation",
     "PinocchioPlant": "general",
     "Plant": "general",
     "PointMassPlant": "general",
@@ -121,6 +122,7 @@ __all__ = [
     "MapSet",
     "MovingHalfPlane",
     "OutsideLimitsError",
+    "PhysicsEngine",
     "PinocchioPlant",
     "Plant",
     "PointMassPlant",

@@ -340,6 +340,7 @@ def bench_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
     ``prog`` names the command (default ``python -m jointshield.bench``; ``jointshield bench``).
     """
+    from .bench.plants import DEFAULT_PLANT, PLANTS
     from .bench.runner import TASK_TIMEOUT, VIABILITY
     from .bench.scenarios import SCENARIOS
 
@@ -360,6 +361,12 @@ def bench_parser(prog: str | None = None) -> argparse.ArgumentParser:
         metavar="SECONDS",
         help=f"wall-clock budget of one robot × scenario × rate task [s] (default {TASK_TIMEOUT:g}; inf: none); "
         "methods still running past it are recorded with status 'timeout'",
+    )
+    parser.add_argument(
+        "--plant",
+        choices=PLANTS,
+        default=DEFAULT_PLANT,
+        help="physics engine of the rollouts (default pinocchio; mujoco: the same model in MuJoCo)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser

@@ -2,7 +2,8 @@
 
 The simulator knows nothing of barriers: it calls a controller ``(t, q, v) -> tau`` once per
 control period, holds the torque, optionally clips it to the plant's effort limits, and
-integrates the plant with :func:`pinocchio.aba` in substeps.
+integrates the plant with :func:`pinocchio.aba` in substeps, or hands the period to another
+physics engine (a :class:`PhysicsEngine`, e.g. :class:`~jointshield.bench.mujoco_plant.MujocoPlant`).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
@@ -25,7 +26,27 @@ from .validation import real_array, real_number
 
 Array = NDArray[np.float64]
 
-__all__ = ["ContinuousResult", "Integrator", "simulate", "simulate_continuous"]
+__all__ = ["ContinuousResult", "Integrator", "PhysicsEngine", "simulate", "simulate_continuous"]
+
+
+@runtime_checkable
+class PhysicsEngine(Protocol):
+    """A physics engine that :func:`simulate` integrates instead of :func:`pinocchio.aba`.
+
+    ``robot`` is the model the engine was built from: its effort limits clip the torque, its
+    gravity starts an :class:`~jointshield.Actuator`, and it must have the simulated robot's
+    joints. States are in Pinocchio's layout, ``q`` ``(nq,)`` and ``v`` ``(nv,)``, whatever the
+    engine's own.
+    """
+
+    robot: Robot
+
+    def period(self, q: Array, v: Array, tau: Array, dt: float) -> tuple[Array, Array, Array]:
+        """``(q, v, worst)`` after ``dt`` [s] under the torque ``tau`` ``(nv,)`` [N·m] held over
+        it; ``worst`` the smallest distance to each limit over the engine's steps, ``(nv,)``
+        (:meth:`~jointshield.Robot.limit_distance`).
+        """
+        ...
 
 
 def _state(robot: Robot, q0: ArrayLike, v0: ArrayLike | None) -> tuple[Array, Array]:
@@ -53,7 +74,7 @@ def simulate(
     substeps: int | None = None,
     integrator: Literal["euler", "rk4"] = "euler",
     clip: bool = True,
-    plant: Robot | None = None,
+    plant: Robot | PhysicsEngine | None = None,
     q_noise: float = 0.0,
     v_noise: float = 0.0,
     delay: int = 0,
@@ -81,11 +102,14 @@ def simulate(
     substeps:
         Plant integration steps per control period (default: steps of at most 0.1 ms).
     integrator:
-        ``"euler"`` (semi-implicit Euler) or ``"rk4"``.
+        ``"euler"`` (semi-implicit Euler) or ``"rk4"``; ``substeps`` and ``integrator`` are those
+        of the Pinocchio plant (a :class:`PhysicsEngine` steps as it was built to).
     clip:
         Clip the applied torque to the plant's effort limits (default on).
     plant:
-        A different model of the same robot to integrate (e.g. with perturbed inertias).
+        A different model of the same robot to integrate (e.g. with perturbed inertias), or
+        another physics engine (a :class:`PhysicsEngine`) to integrate instead of Pinocchio.
+        ``meta["plant"]`` names the engine: ``"pinocchio"``, or the engine's ``name`` (else its class name).
     q_noise, v_noise:
         Standard deviation of Gaussian noise added to the measured q [rad] and v [rad/s].
     delay:
@@ -117,7 +141,8 @@ def simulate(
     _check_period(duration, control_dt)
     delay = _check_options(integrator, delay, q_noise, v_noise, seed, external)
     nsub = _substeps(substeps, control_dt)
-    plant_robot = _plant(robot, plant)
+    engine = plant if isinstance(plant, PhysicsEngine) else None
+    plant_robot = _plant(robot, plant if engine is None else engine.robot)
     integrate = Integrator(plant_robot, control_dt / nsub, nsub, integrator)
     effort = np.asarray(plant_robot.effort_limit, dtype=float)
     if actuator is not None and not isinstance(actuator, Actuator):
@@ -135,7 +160,7 @@ def simulate(
     Q[0], V[0], MAR[0] = q, v, plant_robot.limit_distance(q)
     pending: list[Array] = []
     for k in range(n):
-        qm, vm = _measured(integrate.model, q, v, q_noise, v_noise, rng)
+        qm, vm = _measured(plant_robot.model, q, v, q_noise, v_noise, rng)
         cmd = _command(controller, float(T[k]), qm, vm, robot.nv)
         nominal = getattr(controller, "last_nominal", None)
         NOM[k] = cmd if nominal is None else nominal
@@ -149,7 +174,7 @@ def simulate(
         APP[k] = applied
         if external is not None:
             applied = applied + _external(external, float(T[k]), q, v, robot.nv)
-        q, v, worst = integrate.period(q, v, applied)
+        q, v, worst = integrate.period(q, v, applied) if engine is None else engine.period(q, v, applied, control_dt)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             raise InvalidInputError(f"the plant diverged at t={T[k + 1]:.6g} (non-finite state)")
         Q[k + 1], V[k + 1], MAR[k + 1] = q, v, worst
@@ -163,6 +188,7 @@ def simulate(
         "control_dt": control_dt,
         "substeps": nsub,
         "integrator": integrator,
+        "plant": "pinocchio" if engine is None else str(getattr(engine, "name", type(engine).__name__)),
         "clip": clip,
         "label": label,
         "delay": delay,
@@ -236,10 +262,13 @@ def _substeps(substeps: int | None, control_dt: float) -> int:
     return nsub
 
 
-def _plant(robot: Robot, plant: Robot | None) -> Robot:
+def _plant(robot: Robot, plant: object) -> Robot:
     """The robot to integrate: ``plant``, checked to have the robot's joints, or the robot."""
     if plant is not None and not isinstance(plant, Robot):
-        raise ConfigurationError(f"plant must be a jointshield.Robot; got {type(plant).__name__}")
+        raise ConfigurationError(
+            f"plant must be a jointshield.Robot; got {type(plant).__name__} "
+            "(or a jointshield.PhysicsEngine: .robot and .period(q, v, tau, dt))"
+        )
     plant_robot = plant if plant is not None else robot
     if plant_robot.nq != robot.nq or plant_robot.nv != robot.nv:
         raise ConfigurationError(

@@ -16,6 +16,9 @@ PACKAGE = ROOT / "jointshield"
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 #: Import names that ``importlib.metadata`` cannot map: the cmeel wheels install under ``cmeel.prefix``.
 CMEEL = {"pinocchio": "pin"}
+#: Import names that several distributions install into (mujoco 4 ships ``mujoco-core`` and
+#: ``mujoco-studio`` inside ``mujoco/``), mapped to the one the requirements name.
+SPLIT = {"mujoco": "mujoco"}
 #: Import names of the hardware extra, mapped whether or not it is installed.
 HARDWARE_IMPORTS = {"pylibfranka": "pylibfranka", "rtde_control": "ur-rtde", "rtde_receive": "ur-rtde"}
 #: The modules that import the hardware extra's libraries (lazily, when an adapter starts).
@@ -44,7 +47,7 @@ def _third_party(paths: list[Path]) -> dict[str, set[str]]:
     found: dict[str, set[str]] = {}
     for path in paths:
         for top in _imports(path) - set(sys.stdlib_module_names) - {"jointshield", "__future__"}:
-            known = CMEEL.get(top) or HARDWARE_IMPORTS.get(top)
+            known = CMEEL.get(top) or HARDWARE_IMPORTS.get(top) or SPLIT.get(top)
             for dist in [known] if known else dists.get(top, [top]):
                 found.setdefault(_name(dist), set()).add(str(path.relative_to(ROOT)))
     return found

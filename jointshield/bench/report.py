@@ -14,7 +14,7 @@ from .scenarios import SCENARIOS
 
 __all__ = ["cpu_name", "format_report", "versions", "write_report"]
 
-PACKAGES = ("pin", "example-robot-data", "numpy", "scipy", "qpsolvers", "daqp", "jointshield")
+PACKAGES = ("pin", "example-robot-data", "numpy", "scipy", "qpsolvers", "daqp", "mujoco", "jointshield")
 
 
 def cpu_name() -> str:
@@ -130,13 +130,73 @@ def _rate_limited(
     return L
 
 
+#: What the two plants are (``--plant``, :mod:`jointshield.bench.plants`).
+PLANT_LEGEND = (
+    "`pinocchio` (the default): `pin.aba` in 0.1 ms semi-implicit Euler steps. `mujoco`: the same Pinocchio model "
+    "written as MJCF (one body per joint at its placement with that joint's inertia, axis and armature, and the "
+    "model's gravity; locked joints stay merged into their parents; no geometry, no joint-limit constraint and no URDF "
+    "damping or friction, which `pin.aba` does not apply either; every MuJoCo constraint off), integrated by MuJoCo's "
+    "RK4 in 0.1 ms steps with the torque applied as `qfrc_applied`. At random states the mass matrix and bias forces "
+    "agree with Pinocchio's to 5e-15 of their size (the tests assert 1e-11), and 0.5 s of free motion under one "
+    "integrator to 1e-13 rad (asserted 1e-9); the two plants differ by the Euler plant's own error (about 1e-3 rad "
+    "after 0.5 s of free fall on the panda). A robot "
+    "MuJoCo cannot take (a joint other than revolute, continuous or prismatic, or a body it rejects) gets an `error` "
+    "row."
+)
+
+
+def _agreement(rows: Sequence[dict[str, str]]) -> list[str]:
+    """Where a task ran on both plants: how many rows agree on the violations, and those that do not."""
+    cells: dict[tuple[str, str, str, str], dict[str, dict[str, str]]] = {}
+    for r in rows:
+        if r["scenario"] != "-" and r["status"] == "ok" and r.get("violations", "") != "":
+            key = (r["robot"], r["scenario"], r["method"], r["rate_hz"])
+            cells.setdefault(key, {})[r.get("plant") or "pinocchio"] = r
+    both = {k: c for k, c in cells.items() if {"pinocchio", "mujoco"} <= set(c)}
+    if not both:
+        return []
+    differ = {k: c for k, c in both.items() if c["pinocchio"]["violations"] != c["mujoco"]["violations"]}
+    L = ["", f"On both plants: {len(both)} rows, the same violations in {len(both) - len(differ)}."]
+    if differ:
+        L += ["", "| robot | scenario | method | rate [Hz] | pinocchio | mujoco |", "|---|---|---|---:|---:|---:|"]
+        for (rb, sc, m, rate), c in differ.items():
+            L.append(f"| {rb} | {sc} | {m} | {rate} | {_viol(c['pinocchio'])} | {_viol(c['mujoco'])} |")
+    return L
+
+
+def _on_plant(row: dict[str, str]) -> dict[str, str]:
+    """The row with its robot named ``robot [plant]`` when it ran on another plant than Pinocchio,
+    so that the tables show the two plants of one robot side by side.
+    """
+    plant = row.get("plant") or "pinocchio"
+    return row if plant == "pinocchio" else {**row, "robot": f"{row['robot']} [{plant}]"}
+
+
+def _plants(rows: Sequence[dict[str, str]]) -> list[str]:
+    """The section on the plants of the run."""
+    names = list(dict.fromkeys(r.get("plant") or "pinocchio" for r in rows)) or ["pinocchio"]
+    where = " (`--plant`; rows run on MuJoCo name their robot `robot [mujoco]`)" if len(names) > 1 else " (`--plant`)"
+    return [
+        "",
+        "## Plants",
+        "",
+        "This run: " + " and ".join(f"`{p}`" for p in names) + where + ".",
+        "",
+        PLANT_LEGEND,
+    ] + (_agreement(rows))
+
+
 def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: Any = None) -> str:
     """Render the report (Markdown)."""
+    plants = _plants(rows)
+    rows = [_on_plant(r) for r in rows]
     ok = [r for r in rows if r["scenario"] != "-"]
     problems = [r for r in rows if r["scenario"] == "-"]
     methods = [m for m in METHODS if any(r["method"] == m for r in ok)]
     rates = sorted({r["rate_hz"] for r in ok}, key=lambda x: -float(x))
     robots = list(dict.fromkeys(r["robot"] for r in ok))
+    base = [r.split(" [")[0] for r in robots]  # a robot's rows on MuJoCo right after its rows on Pinocchio
+    robots = sorted(robots, key=lambda x: (base.index(x.split(" [")[0]), x))
     cell = {(r["robot"], r["scenario"], r["method"], r["rate_hz"]): r for r in ok}
     scen = [s for s in [*SCENARIOS, "viability"] if any(r["scenario"] == s for r in ok)]
     kind = "quick suite (`--quick`)" if meta.get("quick") else "default suite"
@@ -170,6 +230,7 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
             )
         )
         L.append(f"- `{s}`: {desc}")
+    L += plants
     for rate in rates:
         L += [
             "",

@@ -2,9 +2,11 @@
 in parallel processes, with resumable results in one CSV file.
 
 ``python -m jointshield.bench [--quick] [--robots …] [--scenarios …] [--rates …] [--out DIR]
-[--jobs N] [--task-timeout SECONDS]``
+[--jobs N] [--task-timeout SECONDS] [--plant pinocchio|mujoco]``
 
-A *task* is one robot × scenario × rate, run for every method; it writes one row per method.
+A *task* is one robot × scenario × rate, run for every method on one plant (``--plant``, see
+:mod:`jointshield.bench.plants`); it writes one row per method, the plant in its ``plant``
+column.
 The ``status`` of a row is ``ok``, ``timeout`` (the task ran out of its wall-clock budget, see
 :func:`run_task` and :data:`TASK_TIMEOUT`), ``error`` (the method or the task raised; the note
 says what), ``skipped`` (a method that cannot run here, or a robot without limited joints) or
@@ -54,6 +56,7 @@ from .metrics import (
     viability_grid,
     viable_by_braking,
 )
+from .plants import DEFAULT_PLANT, check_plant, plant_for, plant_problem
 from .scenarios import SCENARIOS, Rollout, get_scenario
 
 __all__ = [
@@ -77,6 +80,7 @@ COLUMNS = (
     "scenario",
     "method",
     "rate_hz",
+    "plant",
     "status",
     "rollouts",
     "violations",
@@ -133,9 +137,11 @@ class Task:
     methods: tuple[str, ...]
     #: Wall-clock budget [s] of the whole task (``math.inf``: none).
     timeout: float = field(default=math.inf)
+    #: The physics engine of the rollouts (:data:`~jointshield.bench.plants.PLANTS`).
+    plant: str = DEFAULT_PLANT
 
-    def keys(self) -> list[tuple[str, str, str, str]]:
-        return [(self.robot, self.scenario, m, _rate(self.rate_hz)) for m in self.methods]
+    def keys(self) -> list[tuple[str, str, str, str, str]]:
+        return [(self.robot, self.scenario, m, _rate(self.rate_hz), self.plant) for m in self.methods]
 
 
 def _rate(rate_hz: float) -> str:
@@ -154,7 +160,14 @@ def _label(spec: str) -> str:
 
 def _row(task: Task, method: str, **values: Any) -> dict[str, str]:
     row: dict[str, Any] = {c: "" for c in COLUMNS}
-    row.update(robot=task.robot, scenario=task.scenario, method=method, rate_hz=_rate(task.rate_hz), status="ok")
+    row.update(
+        robot=task.robot,
+        scenario=task.scenario,
+        method=method,
+        rate_hz=_rate(task.rate_hz),
+        plant=task.plant,
+        status="ok",
+    )
     row.update(values)
     return {k: _fmt(v) for k, v in row.items()}
 
@@ -221,14 +234,20 @@ def _controller(robot: Robot, method: str, rollout: Rollout, control_dt: float, 
 
 
 def run_method(
-    robot: Robot, method: str, rollout: Rollout, control_dt: float, deadline: float = math.inf
+    robot: Robot,
+    method: str,
+    rollout: Rollout,
+    control_dt: float,
+    deadline: float = math.inf,
+    plant: str = DEFAULT_PLANT,
 ) -> tuple[Any, TimedController]:
-    """Run ``method`` on ``rollout`` at ``control_dt`` [s]; returns the trajectory and the
-    controller (its timing). A run whose plant diverges is run again, stopped at the crossing.
+    """Run ``method`` on ``rollout`` at ``control_dt`` [s] on the engine ``plant``; returns the
+    trajectory and the controller (its timing). A run whose plant diverges is run again, stopped
+    at the crossing.
     """
     ctrl = _controller(robot, method, rollout, control_dt, deadline)
     kwargs = dict(
-        plant=rollout.plant,
+        plant=plant_for(robot, rollout.plant, plant),
         q_noise=rollout.q_noise,
         v_noise=rollout.v_noise,
         delay=rollout.delay,
@@ -273,14 +292,20 @@ def _deadlines(end: float, n: int) -> list[float]:
 
 
 def _measure(
-    robot: Robot, method: str, rollouts: Sequence[Rollout], dt: float, band: np.ndarray, deadline: float
+    robot: Robot,
+    method: str,
+    rollouts: Sequence[Rollout],
+    dt: float,
+    band: np.ndarray,
+    deadline: float,
+    plant: str = DEFAULT_PLANT,
 ) -> _Measured:
     t0 = perf_counter()
     results: list[RolloutMetrics] = []
     seconds, calls, last = 0.0, 0, None
     try:
         for r in rollouts:
-            traj, ctrl = run_method(robot, method, r, dt, deadline)
+            traj, ctrl = run_method(robot, method, r, dt, deadline, plant)
             rate = None if r.actuator is None else r.actuator.rate(robot.nv)
             results.append(rollout_metrics(traj, robot, band, torque_rate=rate, initial=r.actuator_initial))
             seconds += ctrl.seconds
@@ -326,7 +351,7 @@ def run_task(task: Task) -> list[dict[str, str]]:
     rollouts = scenario.rollouts(robot, quick=task.quick)
     rows = []
     for method, deadline in zip(task.methods, _deadlines(end, len(task.methods)), strict=True):
-        m = _measure(robot, method, rollouts, dt, band, deadline)
+        m = _measure(robot, method, rollouts, dt, band, deadline, task.plant)
         if m.status != "ok":
             rows.append(_row(task, method, status=m.status, seconds=m.seconds, note=m.note))
             continue
@@ -367,7 +392,7 @@ def _run_viability(task: Task, robot: Robot, dt: float, band: np.ndarray, end: f
     note = f"{len(grid)} grid states (braking check {check:.3g} s), nominal: gravity compensation"
     rows = []
     for method, deadline in zip(task.methods, _deadlines(end, len(task.methods)), strict=True):
-        m = _measure(robot, method, rollouts, dt, band, deadline)
+        m = _measure(robot, method, rollouts, dt, band, deadline, task.plant)
         if m.status != "ok":
             rows.append(_row(task, method, status=m.status, viable_states=len(viable), seconds=m.seconds, note=m.note))
             continue
@@ -396,8 +421,8 @@ def load_results(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-def _key(row: dict[str, str]) -> tuple[str, str, str, str]:
-    return (row["robot"], row["scenario"], row["method"], row["rate_hz"])
+def _key(row: dict[str, str]) -> tuple[str, str, str, str, str]:
+    return (row["robot"], row["scenario"], row["method"], row["rate_hz"], row.get("plant") or DEFAULT_PLANT)
 
 
 class _Writer:
@@ -438,12 +463,15 @@ class Suite:
         Control rates [Hz].
     quick:
         Fewer, shorter rollouts and a one-point viability grid.
+    plant:
+        The physics engine (:data:`~jointshield.bench.plants.PLANTS`).
     """
 
     robots: list[str]
     scenarios: list[str]
     rates: list[float]
     quick: bool = False
+    plant: str = DEFAULT_PLANT
 
     @classmethod
     def default(cls, quick: bool = False) -> Suite:
@@ -619,6 +647,7 @@ def run_suite(
     for s in suite.scenarios:
         if s != VIABILITY:
             get_scenario(s)
+    check_plant(suite.plant)
     methods, notes = available_methods()
     path = out / "results.csv"
     done = {_key(r) for r in load_results(path)}
@@ -629,22 +658,37 @@ def run_suite(
     try:
         for spec in suite.robots:
             label = _label(spec)
-            problem = _check_robot(spec)
+            problem = _check_robot(spec) or plant_problem(_robot(spec), suite.plant)
             if problem is not None:
                 row = {c: "" for c in COLUMNS}
                 row.update(
-                    robot=label, scenario="-", method="-", rate_hz="-", status=problem.split(":")[0], note=problem
+                    robot=label,
+                    scenario="-",
+                    method="-",
+                    rate_hz="-",
+                    plant=suite.plant,
+                    status=problem.split(":")[0],
+                    note=problem,
                 )
                 if _key(row) not in done:
                     writer.write([row])
                 continue
             for scenario in suite.scenarios:
                 for rate in suite.rates:
-                    task = Task(label, spec, scenario, float(rate), suite.quick, tuple(methods), float(task_timeout))
+                    task = Task(
+                        label,
+                        spec,
+                        scenario,
+                        float(rate),
+                        suite.quick,
+                        tuple(methods),
+                        float(task_timeout),
+                        suite.plant,
+                    )
                     skipped = [
                         _row(task, m, status="skipped", note=notes[m])
                         for m in notes
-                        if (label, scenario, m, _rate(rate)) not in done
+                        if (label, scenario, m, _rate(rate), suite.plant) not in done
                     ]
                     writer.write(skipped)
                     if not all(k in done for k in task.keys()):
@@ -663,6 +707,7 @@ def run_suite(
         "elapsed_s": elapsed,
         "jobs": workers,
         "quick": suite.quick,
+        "plant": suite.plant,
         "tasks_run": len(tasks),
         "task_timeout_s": task_timeout if math.isfinite(task_timeout) else None,
         "method_notes": notes,
@@ -697,6 +742,7 @@ def main(argv: Sequence[str] | None = None, *, prog: str | None = None) -> int:
         suite.scenarios = list(args.scenarios)
     if args.rates:
         suite.rates = list(args.rates)
+    suite.plant = check_plant(args.plant)
     if args.jobs is not None and args.jobs < 1:
         raise ConfigurationError(f"--jobs must be >= 1; got {args.jobs}")
     if not args.task_timeout > 0.0:
