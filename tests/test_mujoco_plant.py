@@ -253,6 +253,8 @@ def test_run_method_on_mujoco_is_simulate_on_the_mujoco_plant(loaded) -> None:
     )
     assert traj.meta["plant"] == "mujoco"
     np.testing.assert_array_equal(traj.q, direct.q)  # the perturbed model, in MuJoCo
+    nominal = js.simulate(robot, rollout.nominal, rollout.q0, rollout.v0, 0.2, 1e-3, plant=MujocoPlant(robot))
+    assert np.abs(nominal.q - traj.q).max() > 1e-6  # not the nominal model
     again, _ = runner.run_method(robot, "unshielded", rollout, 1e-3, plant="mujoco")  # the plant built once is reused
     np.testing.assert_array_equal(again.q, traj.q)
 
