@@ -95,7 +95,7 @@ def own_first(
         target[i] = lower[i] if down[k] else upper[i]
         fixed[i] = True
     weight = np.where(down | up, rows.weight * UNREACHABLE_SHARE, rows.weight)
-    return OwnFirst(target, fixed, rows._replace(weight=weight))
+    return OwnFirst(target, fixed, Rows(dof, rows.lo, rows.hi, weight, rows.unit, rows.positions))
 
 
 def filter_torque(
