@@ -60,6 +60,21 @@ def test_transparency_against_hand_values(planar3: js.Robot) -> None:
     assert math.isnan(metrics.aggregate([])["transparency_nm"])
 
 
+def test_behind_a_rate_limit_a_nominal_the_interface_cannot_follow_is_not_mid_range(planar3: js.Robot) -> None:
+    traj = _trajectory(planar3)
+    band = np.full(planar3.nv, BAND)
+    # 5 N·m per period against the command before (sample 0 against the held torque): sample 0's
+    # nominal is that torque; samples 3 and 4 follow commands 30 N·m away (sample 2's +30 on
+    # joint 0, sample 3's 10 against the clipped 40) and drop out, and with them their 0.5 share
+    # and 6 N·m; sample 5 is the NaN end
+    rate = np.full(planar3.nv, 5000.0)
+    m = metrics.rollout_metrics(traj, planar3, band, torque_rate=rate, initial=traj.tau_nominal[0])
+    assert m.transparency_nm == pytest.approx(4.0)  # sample 0: 4 N·m on joint 0
+    assert m.transparency == pytest.approx(0.1)
+    slow = metrics.rollout_metrics(traj, planar3, band, torque_rate=np.full(planar3.nv, 1.0), initial=traj.tau[0])
+    assert slow.transparency_nm == 0.0  # 1 N·m/s: no nominal follows, nothing is mid-range
+
+
 def test_transparency_of_a_real_rollout_against_a_loop(planar3: js.Robot) -> None:
     rollout = get_scenario("sinusoid_sweep").rollouts(planar3, quick=True)[0]
     rollout.duration = 0.5

@@ -11,7 +11,10 @@ Transparency (:func:`mid_range`)
     :math:`|\mathrm{clip}(\tau_{k,i}) - \mathrm{clip}(\tau^{nom}_{k,i})|` [N·m] over every joint
     (both clipped to the effort limits, as the plant clips them: a command past them that the
     plant would clip to the same torque is no intervention) and ``transparency`` the largest such
-    difference over the joint's effort limit. Both are 0 when no sample is mid-range.
+    difference over the joint's effort limit. Behind a torque-rate limit a sample is mid-range
+    only where the nominal is also within :math:`R\,\Delta t` of the command before it: a
+    nominal the interface could not follow is no question of the layer's staying out of the way.
+    Both are 0 when no sample is mid-range.
 
 Torque rate (:func:`torque_steps`)
     ``max_torque_step``: the largest change :math:`|\tau_{k,i} - \tau_{k-1,i}|` [N·m] of the
@@ -89,7 +92,8 @@ class RolloutMetrics:
         at both ends of the step (0 when never in a band).
     transparency:
         Largest ``|clip(tau_i) - clip(tau_nom,i)| / effort_i`` over the mid-range steps, every limited
-        joint outside its band and below its velocity limit (0 when there are none).
+        joint outside its band and below its velocity limit, and behind a torque-rate limit the
+        nominal within ``R·dt`` of the command before (0 when there are none).
     max_torque_step:
         Largest per-period change of the command [N·m] (see the module docstring).
     torque_step_ratio:
@@ -226,6 +230,10 @@ def rollout_metrics(
             chatter = float(d[both].max())
     free = np.asarray(~inband.any(axis=1), dtype=bool)
     mid = mid_range(robot, q, traj.v[:-1], band) & np.all(np.isfinite(tau - nom), axis=1)
+    if torque_rate is not None and tau.shape[0]:
+        dt = float(traj.meta.get("control_dt", 1e-3))
+        before = np.vstack([tau[:1] if initial is None else np.asarray(initial, dtype=float)[None, :], tau[:-1]])
+        mid &= np.all(np.abs(nom - before) <= np.asarray(torque_rate) * dt * (1.0 + 1e-9), axis=1)
     off = np.abs(np.clip(tau, -eff, eff) - nom)[mid]
     transparency = float((off / eff).max()) if off.size else 0.0
     step, ratio = torque_steps(tau, float(traj.meta.get("control_dt", 1e-3)), torque_rate, initial)

@@ -104,7 +104,7 @@ JERK_SHARE = 0.25
 #: Share of its weight a filter row keeps once its own joint's torque, at the bound of a rate
 #: limit's box, cannot meet it this step (the filter's ``own_first``): the other joints' rows
 #: come first.
-UNREACHABLE_SHARE = 1e-2
+UNREACHABLE_SHARE = 0.1
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9
 

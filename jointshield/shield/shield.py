@@ -535,13 +535,15 @@ class Shield:
         tau_in = self._input(tau, v[iv], sig, f1)
         solve = self.dynamics.dense if dense else self.dynamics.fast
         tau_out, a = solve(q, v, tau_in, f1, f2)
-        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v), a, self._free(q, v))
-        vn = v[rows.dof] + a[rows.dof] * self.control_dt
         lower, upper = self._box if box is None else box
         if box is None:
             outside = self.clip and bool((np.abs(tau_out) > self._effort).any())
-        else:
+            a_rows = a
+        else:  # the braking rows are linearised where the torque can be: inside the rate's box
             outside = bool(((tau_out < lower) | (tau_out > upper)).any())
+            a_rows = self.dynamics.forward(q, v, np.minimum(np.maximum(tau_out, lower), upper)) if outside else a
+        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v), a_rows, self._free(q, v))
+        vn = v[rows.dof] + a[rows.dof] * self.control_dt
         if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
             minv = self.dynamics.inverse_mass(q, dense)
             tau_out, a, _ = filter_torque(
