@@ -212,7 +212,7 @@ def test_perturbed_plant_leaves_the_model_alone(robots) -> None:
     assert ctrl(0.0, robot.neutral(), np.zeros(robot.nv)).shape == (robot.nv,)
 
 
-@pytest.mark.parametrize("method", [m for m in METHODS if m != "cbf_qp" or has_qpsolvers()])
+@pytest.mark.parametrize("method", baselines.available_methods()[0])
 def test_method_contract(robots, clock, method: str) -> None:
     robot = robots["planar3"]
     ctrl = TimedController(js.GravityCompensation(robot), METHODS[method].make_filter(robot, 1e-3))
@@ -232,8 +232,9 @@ def test_task_past_its_budget_is_recorded_as_timed_out(tmp_path) -> None:
     suite = runner.Suite(["planar3"], ["pd_past_limits", "free_fall"], [1000.0], quick=True)
     rows, meta = runner.run_suite(suite, tmp_path, jobs=1, progress=False, task_timeout=0.05)
     assert len(rows) == 2 * len(METHODS) and meta["task_timeout_s"] == 0.05
-    assert {r["status"] for r in rows} == {"timeout"}
-    assert all(r["note"].startswith("timed out after") and r["rollouts"] == "" for r in rows)
+    ran = [r for r in rows if r["method"] in baselines.available_methods()[0]]
+    assert {r["status"] for r in ran} == {"timeout"}
+    assert all(r["note"].startswith("timed out after") and r["rollouts"] == "" for r in ran)
     text = report.format_report(rows, meta)
     assert "planar3/pd_past_limits/jointshield@1000 Hz: timeout: timed out after" in text
     again, meta = runner.run_suite(suite, tmp_path, jobs=1, progress=False, task_timeout=0.05)
@@ -241,12 +242,13 @@ def test_task_past_its_budget_is_recorded_as_timed_out(tmp_path) -> None:
 
 
 def test_task_budget_is_shared_by_the_methods_in_turn(robots, clock) -> None:
-    task = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, tuple(METHODS), timeout=0.5)
+    methods = baselines.available_methods()[0]
+    task = runner.Task("planar3", "planar3", "free_fall", 1000.0, True, tuple(methods), timeout=0.5)
     rows = runner.run_task(task)
     # each method gets its share, so no row is far past the budget and the rows are all there; on the
     # test's clock (three readings per control period) every method needs more than its share
-    assert [r["method"] for r in rows] == list(METHODS)
-    share = task.timeout / len(METHODS)
+    assert [r["method"] for r in rows] == methods
+    share = task.timeout / len(methods)
     assert [float(r["seconds"]) for r in rows] == pytest.approx([share] * len(rows), abs=5 * clock.tick)
     assert all(r["status"] in ("ok", "timeout") for r in rows)
 
@@ -293,7 +295,7 @@ def test_task_timeout_option_is_checked() -> None:
         runner.main(["--task-timeout", "0", "--robots", "planar3"])
 
 
-@pytest.mark.parametrize("method", [m for m in METHODS if m != "cbf_qp" or has_qpsolvers()])
+@pytest.mark.parametrize("method", baselines.available_methods()[0])
 def test_copied_filter_is_the_same_filter(robots, method: str) -> None:
     # the runner deep-copies one filter per robot, method and rate instead of building one per rollout
     robot = robots["panda"]

@@ -20,6 +20,8 @@ CMEEL = {"pinocchio": "pin"}
 HARDWARE_IMPORTS = {"pylibfranka": "pylibfranka", "rtde_control": "ur-rtde", "rtde_receive": "ur-rtde"}
 #: The modules that import the hardware extra's libraries (lazily, when an adapter starts).
 ADAPTERS = {PACKAGE / "hardware" / "franka.py", PACKAGE / "hardware" / "ur.py"}
+#: The TSID worker runs in the TSID environment (jointshield.bench.tsid_env), not in this one.
+TSID_WORKER = PACKAGE / "bench" / "tsid_worker.py"
 
 
 def _name(requirement: str) -> str:
@@ -74,9 +76,18 @@ def test_the_benchmark_needs_only_its_extra() -> None:
         _name(r)
         for r in [*PYPROJECT["project"]["dependencies"], *PYPROJECT["project"]["optional-dependencies"]["bench"]]
     }
-    bench = sorted((PACKAGE / "bench").rglob("*.py"))
+    bench = sorted(p for p in (PACKAGE / "bench").rglob("*.py") if p != TSID_WORKER)
     missing = {d: sorted(f) for d, f in _third_party(bench).items() if d not in allowed}
     assert missing == {}
+
+
+def test_the_tsid_worker_needs_only_the_tsid_environment() -> None:
+    from jointshield.bench.tsid_env import REQUIREMENTS, TSID
+
+    imports = _imports(TSID_WORKER) - set(sys.stdlib_module_names) - {"__future__"}
+    assert imports == {"numpy", "pinocchio", "tsid"}  # not jointshield: the environment does not have it
+    installed = {_name(r) for r in [*REQUIREMENTS, TSID]}
+    assert {"pin", "tsid"} <= installed  # numpy comes with pin
 
 
 def test_the_hardware_adapters_need_only_their_extra() -> None:

@@ -14,11 +14,17 @@ a filtered controller ``(t, q, v) -> tau`` out, with ``last_nominal`` for the si
                 \operatorname{clip}(-k_v (v - v_{hi}), \pm\tau_{max})].
 
   Values from the URDF's ``<safety_controller>`` when present, else :data:`SOFT_DEFAULTS`.
-- ``cbf_qp``: an exponential control barrier function per joint limit (relative degree 2),
+- ``cbf_qp``: a continuous-time exponential control barrier function per joint limit (relative degree 2),
   :math:`\ddot h + k_1 \dot h + k_0 h \ge 0` with :math:`h = u - q` and :math:`h = q - l`,
   :math:`\ddot q = M^{-1}(\tau - h(q, v))`, in a QP with the effort bounds, solved by
   ``qpsolvers`` (optional extra ``bench``) with ``daqp``. Slack variables with a large weight
   keep it feasible when the effort cannot satisfy the barrier.
+- ``dcbf_qp``: a discrete-time braking barrier per joint limit on the next control period's
+  state under zero-order hold, effort bounds hard, slack only when infeasible
+  (:mod:`jointshield.bench.dcbf`).
+- ``tsid``: TSID's ``TaskJointPosVelAccBounds`` (Del Prete's viability bounds) and
+  ``TaskActuationBounds`` as priority-0 constraints under a cost tracking the nominal
+  acceleration, in TSID's own environment (:mod:`jointshield.bench.tsid_filter`).
 - ``arcsin``: the paper's plain arcsin barrier (``Shield(barrier=Arcsin(), govern_velocity=False)``).
 - ``jointshield``: the default :class:`~jointshield.Shield`.
 
@@ -46,7 +52,10 @@ from ..errors import ConfigurationError
 from ..inertia import inverse_mass_matrix
 from ..robot import Robot
 from ..shield import Shield
+from .dcbf import DiscreteCBFFilter
 from .scenarios import NominalController
+from .tsid_env import tsid_env_problem
+from .tsid_filter import TSIDFilter
 
 Array = NDArray[np.float64]
 
@@ -119,6 +128,8 @@ class Method(ABC):
     """A way of turning a nominal torque into the torque sent to the robot."""
 
     name: str = ""
+    #: One line for the report's method list.
+    description: str = ""
 
     @abstractmethod
     def make_filter(self, robot: Robot, control_dt: float) -> object:
@@ -138,6 +149,7 @@ class Unshielded(Method):
     """The nominal torque, unchanged."""
 
     name = "unshielded"
+    description = "the nominal torque as is"
 
     def make_filter(self, robot: Robot, control_dt: float) -> object:
         return lambda q, v, tau: tau
@@ -219,6 +231,7 @@ class SoftLimits(Method):
     """ros2_control-style soft limits."""
 
     name = "soft_limits"
+    description = "ros2_control / PR2 soft-limit effort clamp (`<safety_controller>` values, defaults elsewhere)"
 
     def make_filter(self, robot: Robot, control_dt: float) -> object:
         return SoftLimitFilter(robot)
@@ -306,15 +319,47 @@ class CBFQP(Method):
     """Exponential-CBF quadratic-program torque filter."""
 
     name = "cbf_qp"
+    description = (
+        "continuous-time exponential CBF per joint limit (relative degree 2, ḧ + k₁ḣ + k₀h ≥ 0), effort bounds, "
+        "heavily weighted slack, daqp"
+    )
 
     def make_filter(self, robot: Robot, control_dt: float) -> object:
         return CBFQPFilter(robot)
+
+
+class DiscreteCBFQP(Method):
+    """Discrete-time braking-CBF quadratic-program torque filter (:class:`~jointshield.bench.dcbf.DiscreteCBFFilter`)."""
+
+    name = "dcbf_qp"
+    description = (
+        "discrete-time braking CBF: h = distance − v²/(2 a_brake) and velocity barriers on the next period's state "
+        "under zero-order hold, h(x⁺) ≥ (1 − γ) h(x), γ = min(1, α·dt) with α = 50 1/s; effort bounds hard, slack only when "
+        "infeasible, daqp"
+    )
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return DiscreteCBFFilter(robot, control_dt)
+
+
+class TSID(Method):
+    """TSID's viability and actuation bounds in its QP (:class:`~jointshield.bench.tsid_filter.TSIDFilter`)."""
+
+    name = "tsid"
+    description = (
+        "TSID 1.10.0: TaskJointPosVelAccBounds (Del Prete's viability bounds) and TaskActuationBounds at priority 0, "
+        "the nominal acceleration tracked at priority 1, SolverHQuadProgFast; in its own environment (pin 4.0.0)"
+    )
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return TSIDFilter(robot, control_dt)
 
 
 class ArcsinBarrier(Method):
     """The paper's plain arcsin barrier without the speed envelope (``govern_velocity=False``)."""
 
     name = "arcsin"
+    description = "the paper's plain arcsin barrier, without the speed envelope"
 
     def make_filter(self, robot: Robot, control_dt: float) -> object:
         return Shield(robot, barrier=Arcsin(), govern_velocity=False, control_dt=control_dt).torque
@@ -340,6 +385,7 @@ class JointShield(Method):
     """The default :class:`~jointshield.Shield`; behind a torque-rate clamp, one told the rate."""
 
     name = "jointshield"
+    description = "the default `Shield` (behind a torque-rate clamp, one told the rate)"
 
     def make_filter(self, robot: Robot, control_dt: float) -> object:
         return Shield(robot, control_dt=control_dt).torque
@@ -349,15 +395,20 @@ class JointShield(Method):
 
 
 #: Every method of the benchmark by name, in report order.
-METHODS: dict[str, Method] = {m.name: m for m in (JointShield(), Unshielded(), SoftLimits(), CBFQP(), ArcsinBarrier())}
+METHODS: dict[str, Method] = {
+    m.name: m for m in (JointShield(), Unshielded(), SoftLimits(), CBFQP(), ArcsinBarrier(), DiscreteCBFQP(), TSID())
+}
 
 
 def available_methods() -> tuple[list[str], dict[str, str]]:
     """Names of the methods that can run here, and a note per method that cannot."""
     names, notes = [], {}
     for name in METHODS:
-        if name == "cbf_qp" and not has_qpsolvers():
+        if name in ("cbf_qp", "dcbf_qp") and not has_qpsolvers():
             notes[name] = "skipped: qpsolvers/daqp not installed (pip install 'jointshield[bench]')"
+            continue
+        if name == "tsid" and (problem := tsid_env_problem()) is not None:
+            notes[name] = f"skipped: {problem}"
             continue
         names.append(name)
     return names, notes

@@ -159,6 +159,8 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
     ]
     for m, note in meta.get("method_notes", {}).items():
         L.append(f"- `{m}`: {note}")
+    L += ["", "## Methods", ""]
+    L += [f"- `{m}`: {METHODS[m].description}" for m in methods]
     L += ["", "## Scenarios", ""]
     for s in scen:
         desc = (
