@@ -43,6 +43,7 @@ __all__ = [
     "run_tool",
     "soak_parser",
     "step_cost_parser",
+    "tsid_env_parser",
     "view_parser",
 ]
 
@@ -451,6 +452,22 @@ def step_cost_parser() -> argparse.ArgumentParser:
     parser.add_argument("--repeat", type=int, default=7, help="timeit rounds (best kept)")
     parser.add_argument("--number", type=int, default=None, help="calls per round (default automatic)")
     parser.add_argument("--json", action="store_true", help="print JSON records instead of a table")
+    return parser
+
+
+def tsid_env_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.tsid_env`` (:func:`jointshield.bench.tsid_env.main`)."""
+    from .bench import tsid_env
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.tsid_env", description=_summary(tsid_env))
+    parser.add_argument(
+        "path",
+        nargs="?",
+        type=Path,
+        help=f"its directory (default ${tsid_env.ENV_VARIABLE}, else ~/.cache/jointshield)",
+    )
+    parser.add_argument("--force", action="store_true", help="recreate it even if it works")
+    parser.add_argument("--jobs", type=int, default=None, help="compile jobs of the libtsid build (default: the CPUs)")
     return parser
 
 

@@ -1,6 +1,6 @@
-"""The real peers of the benchmark: the discrete-time braking CBF (``dcbf_qp``) and TSID
-(``tsid``, in its own environment). The barrier condition and TSID's torque are checked against
-computations made here with Pinocchio; both hold a PD-past-limits run where the unshielded arm
+"""The real peers of the benchmark: the discrete-time braking CBF (``dcbf_qp``), TSID (``tsid``,
+in its own environment) and CBFpy (``cbfpy``). The barrier conditions and TSID's torque are
+checked against computations made here with Pinocchio; both hold a PD-past-limits run where the unshielded arm
 crosses; a small suite has their rows, and a robot TSID cannot take gets an error row saying why.
 
 The TSID tests need the environment of ``python -m jointshield.bench.tsid_env`` (``.ci/run``
@@ -18,6 +18,7 @@ import pytest
 
 import jointshield as js
 from jointshield.bench import baselines, dcbf, runner
+from jointshield.bench.cbfpy_filter import CBFpyFilter
 from jointshield.bench.tsid_env import ENV_VARIABLE, tsid_env_path, tsid_env_problem, tsid_python
 from jointshield.bench.tsid_filter import TSIDFilter, model_description, tsid_setup
 from jointshield.bench.tsid_worker import build_model
@@ -191,3 +192,25 @@ def test_the_tsid_environment_path(monkeypatch, tmp_path) -> None:
     assert tsid_env_path() == tmp_path / "env" and tsid_python() == tmp_path / "env" / "bin" / "python"
     monkeypatch.delenv(ENV_VARIABLE)
     assert tsid_env_path() == Path.home() / ".cache" / "jointshield" / "tsid-env"
+
+
+@pytest.mark.slow
+def test_cbfpy_keeps_the_exponential_barrier_condition_and_agrees_with_cbf_qp(panda) -> None:
+    # CBFpy's HOCBF with linear class-K functions p·h is ḧ + 2p ḣ + p² h >= 0, checked here with pin.aba
+    filt, ref = CBFpyFilter(panda), baselines.CBFQPFilter(panda)
+    model, data = panda.model, panda.model.createData()
+    p, lo, up, eff = filt.pole, panda.lower, panda.upper, panda.effort_limit
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q = panda.random_configuration(rng, margin=0.05)
+        j, side = rng.integers(panda.nv), rng.choice([-1.0, 1.0])
+        q[j] = (up[j] if side > 0 else lo[j]) - side * rng.uniform(0.01, 0.1)
+        v = rng.uniform(-0.2, 0.2, panda.nv) * panda.velocity_limit
+        tau_nom = side * eff * rng.uniform(0.0, 0.3, panda.nv)
+        tau = filt(q, v, tau_nom)
+        assert np.all(np.abs(tau) <= eff)
+        a = pin.aba(model, data, q, v, tau)
+        assert np.all(-a - 2 * p * v + p * p * (up - q) >= -1e-6)
+        assert np.all(a + 2 * p * v + p * p * (q - lo) >= -1e-6)
+        # the same QP as cbf_qp up to CBFpy's solver tolerance (1e-3) and relaxation
+        assert np.abs(tau - ref(q, v, tau_nom)).max() <= 0.02 * eff.max()

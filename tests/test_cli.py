@@ -155,6 +155,7 @@ TOOLS = [
     ("jointshield.bench.recovery", cli.recovery_parser, "python -m jointshield.bench.recovery", "--past"),
     ("jointshield.bench.faults", cli.faults_parser, "python -m jointshield.bench.faults", "--wide"),
     ("jointshield.bench.step_cost", cli.step_cost_parser, "python -m jointshield.bench.step_cost", "--repeat"),
+    ("jointshield.bench.tsid_env", cli.tsid_env_parser, "python -m jointshield.bench.tsid_env", "--force"),
     ("jointshield.viz.view", cli.view_parser, "jointshield view", "--html"),
 ]
 

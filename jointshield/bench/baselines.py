@@ -19,12 +19,14 @@ a filtered controller ``(t, q, v) -> tau`` out, with ``last_nominal`` for the si
   :math:`\ddot q = M^{-1}(\tau - h(q, v))`, in a QP with the effort bounds, solved by
   ``qpsolvers`` (optional extra ``bench``) with ``daqp``. Slack variables with a large weight
   keep it feasible when the effort cannot satisfy the barrier.
-- ``dcbf_qp``: a discrete-time braking barrier per joint limit on the next control period's
-  state under zero-order hold, effort bounds hard, slack only when infeasible
+- ``dcbf_qp``: discrete-time braking barriers per joint limit, and velocity barriers, on the next
+  control period's state under zero-order hold, effort bounds hard, slack only when infeasible
   (:mod:`jointshield.bench.dcbf`).
 - ``tsid``: TSID's ``TaskJointPosVelAccBounds`` (Del Prete's viability bounds) and
   ``TaskActuationBounds`` as priority-0 constraints under a cost tracking the nominal
   acceleration, in TSID's own environment (:mod:`jointshield.bench.tsid_filter`).
+- ``cbfpy``: CBFpy's (JAX) CBF-QP with the same barriers and poles as ``cbf_qp``
+  (:mod:`jointshield.bench.cbfpy_filter`).
 - ``arcsin``: the paper's plain arcsin barrier (``Shield(barrier=Arcsin(), govern_velocity=False)``).
 - ``jointshield``: the default :class:`~jointshield.Shield`.
 
@@ -52,6 +54,7 @@ from ..errors import ConfigurationError
 from ..inertia import inverse_mass_matrix
 from ..robot import Robot
 from ..shield import Shield
+from .cbfpy_filter import CBFpyFilter, has_cbfpy
 from .dcbf import DiscreteCBFFilter
 from .scenarios import NominalController
 from .tsid_env import tsid_env_problem
@@ -355,6 +358,19 @@ class TSID(Method):
         return TSIDFilter(robot, control_dt)
 
 
+class CBFpy(Method):
+    """CBFpy's CBF-QP (:class:`~jointshield.bench.cbfpy_filter.CBFpyFilter`)."""
+
+    name = "cbfpy"
+    description = (
+        "CBFpy 0.1 (JAX): relative-degree-2 CBFs u − q, q − l with linear class-K functions (the poles of cbf_qp), "
+        "effort bounds, CBFpy's relaxation and qpax solver"
+    )
+
+    def make_filter(self, robot: Robot, control_dt: float) -> object:
+        return CBFpyFilter(robot)
+
+
 class ArcsinBarrier(Method):
     """The paper's plain arcsin barrier without the speed envelope (``govern_velocity=False``)."""
 
@@ -396,7 +412,8 @@ class JointShield(Method):
 
 #: Every method of the benchmark by name, in report order.
 METHODS: dict[str, Method] = {
-    m.name: m for m in (JointShield(), Unshielded(), SoftLimits(), CBFQP(), ArcsinBarrier(), DiscreteCBFQP(), TSID())
+    m.name: m
+    for m in (JointShield(), Unshielded(), SoftLimits(), CBFQP(), ArcsinBarrier(), DiscreteCBFQP(), TSID(), CBFpy())
 }
 
 
@@ -406,6 +423,9 @@ def available_methods() -> tuple[list[str], dict[str, str]]:
     for name in METHODS:
         if name in ("cbf_qp", "dcbf_qp") and not has_qpsolvers():
             notes[name] = "skipped: qpsolvers/daqp not installed (pip install 'jointshield[bench]')"
+            continue
+        if name == "cbfpy" and not has_cbfpy():
+            notes[name] = "skipped: cbfpy/jax not installed (pip install 'jointshield[bench]')"
             continue
         if name == "tsid" and (problem := tsid_env_problem()) is not None:
             notes[name] = f"skipped: {problem}"

@@ -523,6 +523,15 @@ def _run_reported(index: int, task: Task) -> list[dict[str, str]]:
     return run_task(task)
 
 
+def _mp_context() -> Any:
+    """The platform's default start method, but ``forkserver`` once JAX is loaded here (the
+    ``cbfpy`` method): JAX runs threads, and a child forked from a threaded process can deadlock.
+    """
+    if "jax" in sys.modules and "forkserver" in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("forkserver")
+    return multiprocessing.get_context()
+
+
 def execute_tasks(
     tasks: Sequence[Task], workers: int, kill_after: Callable[[Task], float] = _kill_after
 ) -> Iterator[tuple[Task, list[dict[str, str]]]]:
@@ -534,7 +543,7 @@ def execute_tasks(
     that dies by itself is handled the same way, except that the tasks it may have been running
     are retried once before they are reported as errors.
     """
-    ctx = multiprocessing.get_context()
+    ctx = _mp_context()
     remaining = dict(enumerate(tasks))
     crashes: dict[int, int] = {}
     while remaining:

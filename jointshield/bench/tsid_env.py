@@ -1,6 +1,6 @@
 """The separate Python environment in which the benchmark's TSID baseline runs.
 
-``python -m jointshield.bench.tsid_env [PATH] [--force]`` creates it (default
+``python -m jointshield.bench.tsid_env [PATH] [--force] [--jobs N]`` creates it (default
 :func:`tsid_env_path`) and checks that TSID loads a model in it.
 
 Why a separate environment: the ``tsid`` 1.10.0 wheels on PyPI need ``libtsid`` 1.10.0, whose
@@ -20,7 +20,6 @@ then the ``tsid`` wheel. The benchmark talks to it through a worker process
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import subprocess
@@ -128,13 +127,11 @@ def create_tsid_env(path: Path | None = None, force: bool = False, jobs: int | N
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: create (or check) the TSID environment; returns the exit status."""
-    parser = argparse.ArgumentParser(
-        prog="python -m jointshield.bench.tsid_env", description="Create the environment the TSID baseline runs in."
-    )
-    parser.add_argument("path", nargs="?", type=Path, help=f"its directory (default ${ENV_VARIABLE} or ~/.cache)")
-    parser.add_argument("--force", action="store_true", help="recreate it even if it works")
-    parser.add_argument("--jobs", type=int, default=None, help="compile jobs of the libtsid build")
-    args = parser.parse_args(None if argv is None else list(argv))
+    from ..cli import tsid_env_parser
+
+    args = tsid_env_parser().parse_args(None if argv is None else list(argv))
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigurationError(f"--jobs must be >= 1; got {args.jobs}")
     py = create_tsid_env(args.path, force=args.force, jobs=args.jobs)
     print(f"TSID environment ready: {py}")
     return 0
