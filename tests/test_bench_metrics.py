@@ -34,8 +34,8 @@ def _trajectory(robot: js.Robot) -> js.Trajectory:
     tau = nom.copy()
     tau[0, 0] += 4.0  # mid-range: 4 N·m, 0.1 of effort
     q[1, 0], tau[1, 2] = 1.95, nom[1, 2] - 8.0  # joint 0 in its band: 8 N·m = 1.0 of effort, not counted
-    v[2, 1], tau[2, 0] = 4.5, nom[2, 0] + 30.0  # joint 1 past its velocity limit: not counted
-    v[3, 1], tau[3, 2] = -3.9, nom[3, 2] + 4.0  # mid-range: 4 N·m = 0.5 of joint 2's effort
+    v[2, 1], tau[2, 0] = 2.5, nom[2, 0] + 30.0  # joint 1 above half its velocity limit: not counted
+    v[3, 1], tau[3, 2] = -1.9, nom[3, 2] + 4.0  # mid-range: 4 N·m = 0.5 of joint 2's effort
     nom[4, 0] = tau[4, 0] = 100.0  # both past the effort limit: clipped to the same torque
     tau[4, 1] = nom[4, 1] + 6.0  # mid-range: 6 N·m = 0.3 of effort
     q[4, 2] = -2.8 + 0.1  # exactly a band from the lower limit: outside it
@@ -75,24 +75,32 @@ def test_behind_a_rate_limit_a_nominal_the_interface_cannot_follow_is_not_mid_ra
     assert slow.transparency_nm == 0.0  # 1 N·m/s: no nominal follows, nothing is mid-range
 
 
-def test_transparency_of_a_real_rollout_against_a_loop(planar3: js.Robot) -> None:
-    rollout = get_scenario("sinusoid_sweep").rollouts(planar3, quick=True)[0]
-    rollout.duration = 0.5
-    traj, _ = runner.run_method(planar3, "jointshield", rollout, 1e-3)
-    band = js.Shield(planar3, control_dt=1e-3).parameters.band
-    m = metrics.rollout_metrics(traj, planar3, band)
-    eff, vmax = planar3.effort_limit, planar3.velocity_limit
+def _transparency_by_loop(robot: js.Robot, traj: js.Trajectory, band: np.ndarray) -> tuple[float, float, int]:
+    """``(share, N·m, mid-range samples)`` by a plain loop over the samples."""
+    eff, vmax = robot.effort_limit, robot.velocity_limit
     share, torque, mid = 0.0, 0.0, 0
     for k in range(len(traj.t) - 1):
-        d = planar3.limit_distance(traj.q[k])
-        if all(d[i] >= band[i] and abs(traj.v[k, i]) < vmax[i] for i in range(planar3.nv)):
+        d = robot.limit_distance(traj.q[k])
+        if all(d[i] >= band[i] and abs(traj.v[k, i]) < 0.5 * vmax[i] for i in range(robot.nv)):
             mid += 1
-            for i in range(planar3.nv):
+            for i in range(robot.nv):
                 off = abs(min(max(traj.tau[k, i], -eff[i]), eff[i]) - min(max(traj.tau_nominal[k, i], -eff[i]), eff[i]))
                 share, torque = max(share, off / eff[i]), max(torque, off)
+    return share, torque, mid
+
+
+@pytest.mark.parametrize("method", ["cbf_qp", "jointshield"])
+def test_transparency_of_a_real_rollout_against_a_loop(planar3: js.Robot, method: str) -> None:
+    rollout = get_scenario("bang_bang").rollouts(planar3, quick=True)[0]  # from rest: mid-range at first
+    traj, _ = runner.run_method(planar3, method, rollout, 1e-3)
+    band = js.Shield(planar3, control_dt=1e-3).parameters.band
+    m = metrics.rollout_metrics(traj, planar3, band)
+    share, torque, mid = _transparency_by_loop(planar3, traj, band)
     assert 0 < mid < len(traj.t) - 1, "the rollout must have mid-range samples and others"
-    assert torque > 0.0, "the shield must act in the middle of the range somewhere, or this test cannot fail"
-    assert m.transparency == pytest.approx(share, rel=1e-12) and m.transparency_nm == pytest.approx(torque, rel=1e-12)
+    if method == "cbf_qp":  # it acts in the middle of the range, so the comparison can fail
+        assert torque > 0.0
+    assert m.transparency == pytest.approx(share, rel=1e-12, abs=1e-15)
+    assert m.transparency_nm == pytest.approx(torque, rel=1e-12, abs=1e-12)
     unshielded, _ = runner.run_method(planar3, "unshielded", rollout, 1e-3)
     assert metrics.rollout_metrics(unshielded, planar3, band).transparency_nm == 0.0
 

@@ -7,7 +7,7 @@ knows how the torque was produced. Besides the crossings, effort and chatter of
 Transparency (:func:`mid_range`)
     How far the command strays from the nominal torque where a safety layer has no business
     acting: over the *mid-range* samples, those at which every limited joint is outside its band
-    and below its velocity limit, ``transparency_nm`` is the largest
+    and slower than :data:`MID_RANGE_SPEED` of its velocity limit, ``transparency_nm`` is the largest
     :math:`|\mathrm{clip}(\tau_{k,i}) - \mathrm{clip}(\tau^{nom}_{k,i})|` [N·m] over every joint
     (both clipped to the effort limits, as the plant clips them: a command past them that the
     plant would clip to the same torque is no intervention) and ``transparency`` the largest such
@@ -71,6 +71,11 @@ __all__ = [
 
 #: Speed [rad/s] below which a sample's velocity has no sign for :func:`wrong_way`.
 REVERSAL_SPEED = 1e-3
+#: Share of a joint's velocity limit below which a sample can be mid-range (transparency): a
+#: layer that holds the velocity limits acts before them (the next period's speed, and behind a
+#: torque-rate limit the acceleration's ramp-down), so a nominal near them is no question of
+#: staying out of the way.
+MID_RANGE_SPEED = 0.5
 
 
 @dataclass(frozen=True)
@@ -92,7 +97,7 @@ class RolloutMetrics:
         at both ends of the step (0 when never in a band).
     transparency:
         Largest ``|clip(tau_i) - clip(tau_nom,i)| / effort_i`` over the mid-range steps, every limited
-        joint outside its band and below its velocity limit, and behind a torque-rate limit the
+        joint outside its band and slower than half its velocity limit, and behind a torque-rate limit the
         nominal within ``R·dt`` of the command before (0 when there are none).
     max_torque_step:
         Largest per-period change of the command [N·m] (see the module docstring).
@@ -125,12 +130,13 @@ class RolloutMetrics:
 def mid_range(robot: Robot, q: Array, v: Array, band: Array) -> NDArray[np.bool_]:
     """The mid-range samples ``(N,)`` of configurations ``q`` ``(N, nq)`` [rad] and velocities
     ``v`` ``(N, nv)`` [rad/s]: every limited joint more than its ``band`` ``(nv,)`` [rad] from
-    both limits and slower than its velocity limit (no limit where the robot has none).
+    both limits and slower than :data:`MID_RANGE_SPEED` of its velocity limit (no limit where the
+    robot has none).
     """
     lim = robot.limited
     x = q[:, robot.q_index[lim]]
     outside = (x - robot.lower[lim] >= band[lim]) & (robot.upper[lim] - x >= band[lim])
-    slow = np.abs(v[:, lim]) < robot.speed_limit()[lim]
+    slow = np.abs(v[:, lim]) < MID_RANGE_SPEED * robot.speed_limit()[lim]
     return np.asarray((outside & slow).all(axis=1), dtype=bool)
 
 

@@ -51,7 +51,7 @@ HEADLINE_LEGEND = (
     "Per method and control rate, over every robot and scenario but the viability grid: rollouts that "
     "crossed a limit / rollouts; peak |τ|/effort; in the `rate_limited` scenario, the periods whose command "
     "changed faster than the clamp's rate R and the largest |Δτ| over R·dt; transparency = largest "
-    "|clip(τ) − clip(τ_nom)| over mid-range states (every limited joint outside its band and below its velocity "
+    "|clip(τ) − clip(τ_nom)| over mid-range states (every limited joint outside its band and slower than half its velocity "
     "limit), as a share of the joint's effort and in N·m; step cost = median over the cells of the filter's "
     "time per control period over one bare `pin.aba` timed in the same process."
 )
@@ -342,7 +342,7 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
             "",
             "Deepest violation [rad]; smallest margin / range; peak |τ|/effort; chatter = largest per-step "
             "|Δτ|/effort in a band; transparency = largest |clip(τ) − clip(τ_nom)|/effort and [N·m] with every limited joint "
-            "outside its band and below its velocity limit; "
+            "outside its band and slower than half its velocity limit; "
             "step cost of the filter [µs] and its ratio to one bare `pin.aba` (timed in the worker processes); "
             "viability coverage = held / viable states. " + WRONG_WAY_LEGEND,
             "",
