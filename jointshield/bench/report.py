@@ -307,6 +307,7 @@ def format_report(rows: Sequence[dict[str, str]], meta: dict[str, Any], suite: A
         L.append(f"- `{m}`: {note}")
     L += ["", "## Methods", ""]
     L += [f"- `{m}`: {METHODS[m].description}" for m in methods]
+    L += ["", "How the peers are set up and tuned: [baselines.md](baselines.md)."]
     L += ["", "## Headline", "", HEADLINE_LEGEND, "", headline_table(ok)]
     L += ["", "## Scenarios", ""]
     for s in scen:
