@@ -186,14 +186,17 @@ class Shield:
         :math:`a_f` its free acceleration toward the limit. The filter still works in the
         model, so on a heavier plant a joint held at full effort can be pushed into its margin
         by the reaction of other joints braking: keep a wider ``margin`` (the soak, at
-        ``e = 0.2``, keeps 0.02 rad).
+        ``e = 0.2``, keeps 0.02 rad). Under a ``torque_rate`` every envelope row holds on each
+        plant ``1 ± e`` times the model (:meth:`Envelope.robust
+        <jointshield.shield.envelope.Envelope.robust>`).
     latency:
         Whole control periods between the state the shield reads and the moment its torque
         takes effect (the loop's delay; default 0). With a latency the shield evaluates the
         state the model predicts that many periods ahead under the torques already sent
         (:meth:`predict`), so a late torque does not overshoot the envelope. The history of
         sent torques lives in the controller :meth:`wrap` returns; a direct :meth:`torque`
-        call sees no prediction.
+        call sees no prediction. Behind an interface that low-pass filters the torque, add the
+        periods it delays it by (:meth:`Actuator.lag <jointshield.Actuator.lag>`).
     torque_rate:
         The torque-rate limit of the robot's torque interface [N·m/s], a scalar or ``(nv,)``
         (``inf`` on a DoF without one; default none; ``robot.torque_rate`` has a profile's):
