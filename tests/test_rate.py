@@ -402,20 +402,13 @@ def test_the_filter_lag_is_its_step_response_delay_rounded_up(cutoff: float | No
 
 def scenario_run(name: str, scenario: str, cutoff: float | None = None, **shield: object) -> tuple[float, float]:
     """The deepest crossing [rad] and peak ``|v|/v_max`` of a rate-bench scenario, the shield
-    built with ``shield`` (its torque rate the bench's).
+    told exactly ``shield`` (no inertia error and no latency unless given).
     """
-    from jointshield.bench import rate, scenarios
+    from jointshield.bench import rate
 
-    r = robot(name)
-    sc = rate.rate_scenarios(r)[scenario]
-    tr = scenarios.torque_rate_for(r)
-    held = gravity(r, sc.q0)
-    wrapped = js.Shield(r, torque_rate=tr, **shield).wrap(sc.nominal)  # type: ignore[arg-type]
-    wrapped.reset(applied=held)
-    run = js.simulate(r, wrapped, sc.q0, sc.v0, duration=2.0, plant=sc.plant, delay=sc.delay,
-                      actuator=js.Actuator(torque_rate=tr, cutoff=cutoff), actuator_initial=held)  # fmt: skip
-    lim = r.limited
-    return max(0.0, -float(run.margin[:, lim].min())), float(np.max(np.abs(run.v[:, lim]) / r.speed_limit()[lim]))
+    options = {"inertia_error": 0.0, "latency": 0, **shield}
+    run = rate.run_scenario(robot(name), scenario, cutoff=cutoff, **options)
+    return run.depth, run.peak_speed
 
 
 @pytest.mark.slow

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -111,17 +112,26 @@ def rate_scenarios(robot: Robot) -> dict[str, _Scenario]:
 
 
 def run_scenario(
-    robot: Robot, name: str, *, cutoff: float | None = None, duration: float = 2.0, shielded: bool = True
+    robot: Robot,
+    name: str,
+    *,
+    cutoff: float | None = None,
+    duration: float = 2.0,
+    shielded: bool = True,
+    **shield_options: Any,
 ) -> RateRun:
-    """Run one scenario of :func:`rate_scenarios` behind the rate clamp (and ``cutoff`` [Hz])."""
+    """Run one scenario of :func:`rate_scenarios` behind the rate clamp (and ``cutoff`` [Hz]).
+    ``shield_options`` override the shield's options (by default the scenario's
+    ``inertia_error`` and its delay plus the filter's lag as ``latency``).
+    """
     sc = rate_scenarios(robot)[name]
     rate = torque_rate_for(robot)
     held = np.array(pin.computeGeneralizedGravity(robot.model, robot.model.createData(), sc.q0))
     controller = sc.nominal
     actuator = Actuator(torque_rate=rate, cutoff=cutoff)
     if shielded:
-        latency = sc.delay + actuator.lag(1e-3)
-        wrapped = Shield(robot, torque_rate=rate, latency=latency, inertia_error=sc.inertia_error).wrap(sc.nominal)
+        options = {"latency": sc.delay + actuator.lag(1e-3), "inertia_error": sc.inertia_error, **shield_options}
+        wrapped = Shield(robot, torque_rate=rate, **options).wrap(sc.nominal)
         wrapped.reset(applied=held)
         controller = wrapped
     traj = simulate(

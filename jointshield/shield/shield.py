@@ -367,21 +367,22 @@ class Shield:
             tau_in[self._iv] -= self._damp * _smoothstep(sig) * (self._m_ref + f1 * f1) * vl
         return tau_in
 
-    def _gather_rate(self, q: Array, v: Array) -> Callable[[NDArray[np.bool_]], Array]:
+    def _gather_rate(self, q: Array, v: Array, a_free: Array | None = None) -> Callable[[NDArray[np.bool_]], Array]:
         r"""The acceleration [rad/s²] the model is asked for, per limited DoF, while a recovering
         joint gathers speed back inside: the braking deceleration :math:`a_b` on every plant
         ``1 ± inertia_error`` times the model. With the model's free acceleration
         :math:`a_f = -M^{-1}(C\dot q + g)` toward the limit, a model acceleration :math:`a` back
         gives :math:`a/h - (1 - 1/h) a_f` on a plant :math:`h` times the model, so it asks for
-        :math:`a_b + e\,|a_b + a_f|`; :math:`a_b` without an inertia error.
+        :math:`a_b + e\,|a_b + a_f|`; :math:`a_b` without an inertia error. ``a_free`` ``(nv,)``
+        is :math:`a_f` when already computed.
         """
 
         def rate(upper_side: NDArray[np.bool_]) -> Array:
             e = self._inertia_error
             if e == 0.0:
                 return self._a_brake
-            a_free = self.dynamics.forward(q, v, np.zeros(self.robot.nv))[self._iv]
-            toward = np.where(upper_side, a_free, -a_free)
+            af = self.dynamics.forward(q, v, np.zeros(self.robot.nv)) if a_free is None else a_free
+            toward = np.where(upper_side, af[self._iv], -af[self._iv])
             return self._a_brake + e * np.abs(self._a_brake + toward)
 
         return rate
@@ -420,11 +421,12 @@ class Shield:
         qa, va, ta, offset = self._inputs(q, v, tau_nominal)
         box = self._rate_box(offset, applied)
         sig = self.terms.depth(qa[self._iq])
+        free = self._free(qa, va)
         tau = None
         if self.terms.banded and sig.max() <= 0.0:
-            tau = self._transparent(qa, va, ta, box)
+            tau = self._transparent(qa, va, ta, box, free)
         if tau is None:
-            tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box)[0]
+            tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box, free=free)[0]
         return self._sent(tau, offset)
 
     def torque_dense(
@@ -492,7 +494,9 @@ class Shield:
             self._last = out.copy()
         return out
 
-    def _transparent(self, q: Array, v: Array, tau: Array, box: tuple[Array, Array] | None) -> Array | None:
+    def _transparent(
+        self, q: Array, v: Array, tau: Array, box: tuple[Array, Array] | None, free: Array | None
+    ) -> Array | None:
         """Outside every band: the nominal torque (saturated) when no speed would pass its
         velocity limit over the next period and the rate limit allows it, else ``None`` (the
         full step decides).
@@ -504,7 +508,7 @@ class Shield:
         cap = self.envelope.speed_limit
         if box is not None and self.govern_velocity:
             a = self.dynamics.forward(q, v, tau_c)
-            return tau_c if self.envelope.holds(q[self._iq], v, a, self._free(q, v)) else None
+            return tau_c if self.envelope.holds(q[self._iq], v, a, free) else None
         if not self.govern_velocity or not vr.size:
             return tau_c
         if not (np.abs(v[vr]) + self._a_bound[vr] * self.control_dt > cap[vr]).any():
@@ -524,10 +528,11 @@ class Shield:
         dense: bool,
         sig: Array | None = None,
         box: tuple[Array, Array] | None = None,
+        free: Array | None = None,
     ) -> tuple[Array, Array]:
         """The whole step: input forces, the complete closed loop, and, when its torque leaves
         the effort limits or the rate ``box``, or its next-step speeds leave the envelope, the
-        filter. Returns ``(tau, a)``.
+        filter. Returns ``(tau, a)``. ``free`` is :meth:`_free` when already computed.
         """
         iv, ql = self._iv, q[self._iq]
         sig = self.terms.depth(ql) if sig is None else sig
@@ -545,7 +550,8 @@ class Shield:
         else:  # the braking rows are linearised where the torque can be: inside the rate's box
             outside = bool(((tau_out < lower) | (tau_out > upper)).any())
             a_rows = self.dynamics.forward(q, v, np.minimum(np.maximum(tau_out, lower), upper)) if outside else a
-        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v), a_rows, self._free(q, v))
+        free = self._free(q, v) if free is None else free
+        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v, free), a_rows, free)
         vn = v[rows.dof] + a[rows.dof] * self.control_dt
         if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
             minv = self.dynamics.inverse_mass(q, dense)
