@@ -338,6 +338,41 @@ def test_robust_rows_hold_on_every_plant_within_the_inertia_error(name: str) -> 
     assert checked > 50
 
 
+@pytest.mark.parametrize("name", ["panda", "xarm7"])
+def test_the_braking_rows_count_on_a_share_of_each_joints_own_jerk_here(name: str) -> None:
+    """:meth:`Envelope.configuration_jerk` against Pinocchio's ABA: a joint's torque ramped
+    alone at its rate for a short time changes its own acceleration at
+    :math:`R_i (M^{-1})_{ii}`; the rows count on ``JERK_SHARE`` of that on the heaviest plant,
+    and never on less than the jerk every configuration allows.
+    """
+    from jointshield.shield.parameters import JERK_SHARE
+
+    r = robot(name)
+    e, rate = 0.2, 5.0 * r.effort_limit
+    shield = js.Shield(r, torque_rate=rate, inertia_error=e)
+    env, data = shield.envelope, r.model.createData()
+    lim = np.flatnonzero(r.limited)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = r.random_configuration(rng)
+        v = rng.uniform(-1.0, 1.0, r.nv) * r.speed_limit(1.0)
+        tau = rng.uniform(-0.5, 0.5, r.nv) * r.effort_limit
+        minv = np.array(pin.computeMinverse(r.model, data, q))
+        jerk = env.configuration_jerk(np.triu(minv) + np.triu(minv, 1).T)
+        a0 = np.array(pin.aba(r.model, data, q, v, tau))
+        h = 1e-4
+        own = np.empty(lim.size)
+        for k, i in enumerate(lim):
+            ramped = tau.copy()
+            ramped[i] += rate[i] * h
+            own[k] = (np.array(pin.aba(r.model, data, q, v, ramped))[i] - a0[i]) / h
+        np.testing.assert_allclose(
+            jerk, np.maximum(JERK_SHARE * own / (1.0 + e), shield.parameters.braking_jerk[lim]), rtol=1e-7
+        )
+        assert np.all(jerk >= shield.parameters.braking_jerk[lim])
+        assert np.any(jerk > 1.5 * shield.parameters.braking_jerk[lim])
+
+
 def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
     """:func:`own_first` against a direct computation by Pinocchio's ABA: a joint is fixed at a
     bound of the box exactly when its position row stays unmet with only its own torque moved to
@@ -433,11 +468,14 @@ def test_told_the_filter_lag_panda_keeps_its_speeds() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "seed"), [("ur5", 51), ("xarm7", 46), ("panda", 63), ("panda", 71)])
+@pytest.mark.parametrize(
+    ("name", "seed"), [("ur5", 51), ("xarm7", 46), ("panda", 63), ("panda", 71), ("panda", 107300), ("panda", 109597)]
+)
 def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
     """Rate-limited soak rollouts that crossed before the rows were robust to the inertia error,
-    each joint did what it could for its own rows first, and the shield was told the filter's
-    lag.
+    each joint did what it could for its own rows first, the shield was told the filter's lag,
+    and (panda at 250 Hz, seeds 107300 and 109597) the braking rows counted on the jerk of the
+    configuration rather than of the heaviest one.
     """
     from jointshield.bench import soak
 

@@ -35,6 +35,9 @@ class RateLimitedBrake(NamedTuple):
     jerk: Array
     #: Half-width of each limited DoF's held range [rad].
     halfrange: Array
+    #: The largest diagonal inertia :math:`M_{ii,max}` [kg·m²] per DoF ``(nv,)`` that ``jerk``
+    #: is sized from.
+    inertia: Array
 
 
 class Rows(NamedTuple):
@@ -174,6 +177,7 @@ class Envelope:
         gather: GatherRate,
         a: Array | None = None,
         a_free: Array | None = None,
+        jerk: Array | None = None,
     ) -> Rows:
         """The envelope as :class:`Rows`: position rows on the limited DoFs first, then
         velocity-limit rows on every DoF with a velocity limit. A row's slack is measured in
@@ -182,11 +186,12 @@ class Envelope:
         ``a`` ``(nv,)`` [rad/s²] is the acceleration of the candidate torque, where the braking
         rows are linearised; with an ``inertia_error`` it needs ``a_free`` ``(nv,)``, the free
         acceleration, and every row then holds on every plant within that error
-        (:meth:`robust`).
+        (:meth:`robust`). ``jerk`` ``(n_limited,)`` [rad/s³] is the jerk the braking rows count
+        on at this configuration (:meth:`configuration_jerk`; default the brake's own).
         """
         lo_p, hi_p = self.position_bounds(ql, v[self.limited], sig, f1, gather)
         if self.rate_limited is not None and self.govern_velocity and a is not None:
-            lo_p, hi_p = self._braking_bounds(ql, v, a, sig, lo_p, hi_p)
+            lo_p, hi_p = self._braking_bounds(ql, v, a, sig, lo_p, hi_p, jerk)
         keep = np.isfinite(lo_p) | np.isfinite(hi_p)
         dofs, los, his = [self.limited[keep]], [lo_p[keep]], [hi_p[keep]]
         ws, units = [np.full(int(keep.sum()), POSITION_WEIGHT)], [self.reference_speed[keep]]
@@ -243,14 +248,28 @@ class Envelope:
         al = sign * a[self.limited]
         return d, sign * v[self.limited] + al * self.control_dt, al, upper_side
 
-    def _braking_bounds(self, ql: Array, v: Array, a: Array, sig: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
+    def configuration_jerk(self, minv: Array) -> Array:
+        r"""The jerk [rad/s³] the braking rows count on per limited DoF at a configuration whose
+        :math:`M^{-1}` is ``minv``: ``JERK_SHARE`` of the joint's own jerk there on the heaviest
+        plant, :math:`R_i (M^{-1})_{ii} / (1 + e)` (its acceleration under its own torque
+        ramping at the rate, the others held). Since :math:`(M^{-1})_{ii} \ge 1/M_{ii}`, never
+        below the brake's own :attr:`RateLimitedBrake.jerk`, which holds at every configuration.
+        """
+        brake = self.rate_limited
+        assert brake is not None
+        lim = self.limited
+        return np.maximum(brake.jerk[lim], brake.jerk[lim] * brake.inertia[lim] * np.diag(minv)[lim])
+
+    def _braking_bounds(
+        self, ql: Array, v: Array, a: Array, sig: Array, lo: Array, hi: Array, jerk: Array | None = None
+    ) -> tuple[Array, Array]:
         """``(lo, hi)`` tightened by the rate-limited brake's rows where they may bind: the
         stopping distance at the candidate is more than ``BRAKING_WATCH`` of the distance left.
         """
         brake = self.rate_limited
         assert brake is not None
         d, vn, an, upper_side = self._toward(ql, v, a)
-        jerk = brake.jerk[self.limited]
+        jerk = brake.jerk[self.limited] if jerk is None else jerk
         s = stopping_distance(vn, an, brake.deceleration, jerk)[0]
         watch = (s + vn * self.control_dt > BRAKING_WATCH * d) & (sig < SIGMA_MAX)
         if not watch.any():
@@ -259,23 +278,26 @@ class Envelope:
         bound = np.where(watch, bound, np.inf)
         return np.where(upper_side, lo, np.maximum(lo, -bound)), np.where(upper_side, np.minimum(hi, bound), hi)
 
-    def holds(self, ql: Array, v: Array, a: Array, a_free: Array | None = None) -> bool:
+    def holds(self, ql: Array, v: Array, a: Array, a_free: Array | None = None, jerk: Array | None = None) -> bool:
         """Under a rate limit: whether the next-step state under the acceleration ``a``
         ``(nv,)`` keeps every braking and velocity row (the shield may then send its torque
         unchanged); with an ``inertia_error`` and the free acceleration ``a_free``, on the
-        lightest and the heaviest plant within it (:meth:`robust`).
+        lightest and the heaviest plant within it (:meth:`robust`). ``jerk`` as in :meth:`rows`.
         """
+        brake = self.rate_limited
+        assert brake is not None
+        jerk = brake.jerk[self.limited] if jerk is None else jerk
         if self.inertia_error and a_free is not None:
             e = self.inertia_error
-            return all(self._holds(ql, v, a_free + (a - a_free) / h) for h in (1.0 - e, 1.0 + e))
-        return self._holds(ql, v, a)
+            return all(self._holds(ql, v, a_free + (a - a_free) / h, jerk) for h in (1.0 - e, 1.0 + e))
+        return self._holds(ql, v, a, jerk)
 
-    def _holds(self, ql: Array, v: Array, a: Array) -> bool:
+    def _holds(self, ql: Array, v: Array, a: Array, jerk: Array) -> bool:
         brake = self.rate_limited
         assert brake is not None
         dt = self.control_dt
         d, vn, an, _ = self._toward(ql, v, a)
-        s = stopping_distance(vn, an, brake.deceleration, brake.jerk[self.limited])[0]
+        s = stopping_distance(vn, an, brake.deceleration, jerk)[0]
         if (s + vn * dt > BRAKING_WATCH * d).any():
             return False
         vr = self.velocity_rows

@@ -315,7 +315,9 @@ class Shield:
             self.terms.banded,
             None
             if self.torque_rate is None
-            else RateLimitedBrake(np.array(p.brake_acceleration[iv]), np.array(p.braking_jerk), halfrange),
+            else RateLimitedBrake(
+                np.array(p.brake_acceleration[iv]), np.array(p.braking_jerk), halfrange, np.array(p.inertia_max)
+            ),
             inertia_error,
         )
         self._m_ref = m_max
@@ -422,11 +424,12 @@ class Shield:
         box = self._rate_box(offset, applied)
         sig = self.terms.depth(qa[self._iq])
         free = self._free(qa, va)
+        minv = None if box is None else self.dynamics.inverse_mass(qa, False)
         tau = None
         if self.terms.banded and sig.max() <= 0.0:
-            tau = self._transparent(qa, va, ta, box, free)
+            tau = self._transparent(qa, va, ta, box, free, minv)
         if tau is None:
-            tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box, free=free)[0]
+            tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box, free=free, minv=minv)[0]
         return self._sent(tau, offset)
 
     def torque_dense(
@@ -495,11 +498,17 @@ class Shield:
         return out
 
     def _transparent(
-        self, q: Array, v: Array, tau: Array, box: tuple[Array, Array] | None, free: Array | None
+        self,
+        q: Array,
+        v: Array,
+        tau: Array,
+        box: tuple[Array, Array] | None,
+        free: Array | None,
+        minv: Array | None = None,
     ) -> Array | None:
         """Outside every band: the nominal torque (saturated) when no speed would pass its
         velocity limit over the next period and the rate limit allows it, else ``None`` (the
-        full step decides).
+        full step decides). ``minv`` is :math:`M^{-1}` under a rate limit.
         """
         tau_c = np.minimum(np.maximum(tau, self._neg_effort), self._effort) if self.clip else tau.copy()
         if box is not None and ((tau_c < box[0]) | (tau_c > box[1])).any():
@@ -508,7 +517,8 @@ class Shield:
         cap = self.envelope.speed_limit
         if box is not None and self.govern_velocity:
             a = self.dynamics.forward(q, v, tau_c)
-            return tau_c if self.envelope.holds(q[self._iq], v, a, free) else None
+            jerk = None if minv is None else self.envelope.configuration_jerk(minv)
+            return tau_c if self.envelope.holds(q[self._iq], v, a, free, jerk) else None
         if not self.govern_velocity or not vr.size:
             return tau_c
         if not (np.abs(v[vr]) + self._a_bound[vr] * self.control_dt > cap[vr]).any():
@@ -529,10 +539,12 @@ class Shield:
         sig: Array | None = None,
         box: tuple[Array, Array] | None = None,
         free: Array | None = None,
+        minv: Array | None = None,
     ) -> tuple[Array, Array]:
         """The whole step: input forces, the complete closed loop, and, when its torque leaves
         the effort limits or the rate ``box``, or its next-step speeds leave the envelope, the
-        filter. Returns ``(tau, a)``. ``free`` is :meth:`_free` when already computed.
+        filter. Returns ``(tau, a)``. ``free`` is :meth:`_free` and ``minv`` :math:`M^{-1}`
+        when already computed.
         """
         iv, ql = self._iv, q[self._iq]
         sig = self.terms.depth(ql) if sig is None else sig
@@ -551,10 +563,14 @@ class Shield:
             outside = bool(((tau_out < lower) | (tau_out > upper)).any())
             a_rows = self.dynamics.forward(q, v, np.minimum(np.maximum(tau_out, lower), upper)) if outside else a
         free = self._free(q, v) if free is None else free
-        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v, free), a_rows, free)
+        jerk = None
+        if box is not None:  # the braking rows count on the jerk this configuration gives
+            minv = self.dynamics.inverse_mass(q, dense) if minv is None else minv
+            jerk = self.envelope.configuration_jerk(minv)
+        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v, free), a_rows, free, jerk)
         vn = v[rows.dof] + a[rows.dof] * self.control_dt
         if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
-            minv = self.dynamics.inverse_mass(q, dense)
+            minv = self.dynamics.inverse_mass(q, dense) if minv is None else minv
             tau_out, a, _ = filter_torque(
                 v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, own=box is not None
             )
