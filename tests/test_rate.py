@@ -375,8 +375,9 @@ def test_the_braking_rows_count_on_a_share_of_each_joints_own_jerk_here(name: st
 
 def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
     """:func:`own_first` against a direct computation by Pinocchio's ABA: a joint is fixed at a
-    bound of the box exactly when its position row stays unmet with only its own torque moved to
-    that bound (velocity rows never fix one), and only those rows lose weight; the filter then
+    bound of the box exactly when its position row, or its velocity row with the joint past its
+    velocity limit, stays unmet with only its own torque moved to that bound (the velocity rows
+    of joints below their limit never fix one), and only those rows lose weight; the filter then
     keeps the fixed torques.
     """
     from jointshield.shield.envelope import Rows
@@ -387,18 +388,19 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
     data = r.model.createData()
     rng = np.random.default_rng(5)
     dt = 1e-3
-    fixed_seen = free_seen = 0
-    for _ in range(30):
+    fixed_seen = free_seen = overspeed_fixed = 0
+    for _ in range(40):
         q = r.random_configuration(rng)
         v = rng.uniform(-1.0, 1.0, r.nv) * r.velocity_limit
         tau = rng.uniform(-0.5, 0.5, r.nv) * r.effort_limit
-        lower, upper = tau - 1.0, tau + 1.0
+        lower, upper = tau - 0.3, tau + 0.3
         a = np.array(pin.aba(r.model, data, q, v, tau))
         vn = v + a * dt
         dof = np.arange(r.nv)
-        want = rng.uniform(-0.01, 0.01, r.nv)
-        positions = int(rng.integers(2, r.nv))  # the rest are velocity rows, never fixed
-        rows = Rows(dof, vn + want - 0.001, vn + want, np.full(r.nv, 1e6), np.ones(r.nv), positions)
+        want = rng.uniform(-0.03, 0.03, r.nv)
+        positions = int(rng.integers(2, r.nv))  # the rest are velocity rows
+        limit = r.velocity_limit * rng.uniform(0.5, 1.5, r.nv)  # some joints past it, some below
+        rows = Rows(dof, vn + want - 0.001, vn + want, np.full(r.nv, 1e6), limit, positions)
         minv = np.linalg.inv(pin.crba(r.model, data, q))
         first = own_first(rows, vn, minv, tau, lower, upper, dt)
         for i in dof:
@@ -408,20 +410,21 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
                 moved[i] = bound
                 reach[side] = v[i] + float(pin.aba(r.model, data, q, v, moved)[i]) * dt
             down, up = rows.hi[i] < reach["lower"] - 1e-12, rows.lo[i] > reach["upper"] + 1e-12
-            if i >= positions:
+            if i >= positions and abs(vn[i]) <= limit[i]:
                 down = up = False
             assert first.fixed[i] == (down or up)
             if down or up:
                 assert first.tau[i] == (lower[i] if down else upper[i])
                 assert first.rows.weight[i] == rows.weight[i] * UNREACHABLE_SHARE
                 fixed_seen += 1
+                overspeed_fixed += int(i >= positions)
             else:
                 assert first.tau[i] == tau[i] and first.rows.weight[i] == rows.weight[i]
                 free_seen += 1
         out = filter_torque(v, tau, a, rows, minv, np.array(r.effort_limit), lower, upper, dt, own=True)
         np.testing.assert_array_equal(out.tau[first.fixed], first.tau[first.fixed])
         assert np.all(out.tau >= lower - 1e-9) and np.all(out.tau <= upper + 1e-9)
-    assert fixed_seen > 10 and free_seen > 10
+    assert fixed_seen > 10 and free_seen > 10 and overspeed_fixed > 3
 
 
 @pytest.mark.parametrize(("cutoff", "dt"), [(100.0, 1e-3), (100.0, 4e-3), (30.0, 1e-3), (None, 1e-3)])
@@ -469,13 +472,24 @@ def test_told_the_filter_lag_panda_keeps_its_speeds() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("name", "seed"), [("ur5", 51), ("xarm7", 46), ("panda", 63), ("panda", 71), ("panda", 107300), ("panda", 109597)]
+    ("name", "seed"),
+    [
+        ("ur5", 51),
+        ("xarm7", 46),
+        ("panda", 63),
+        ("panda", 71),
+        ("panda", 107300),
+        ("panda", 109597),
+        ("ur5", 102631),
+        ("ur5", 103377),
+    ],
 )
 def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
     """Rate-limited soak rollouts that crossed before the rows were robust to the inertia error,
     each joint did what it could for its own rows first, the shield was told the filter's lag,
-    and (panda at 250 Hz, seeds 107300 and 109597) the braking rows counted on the jerk of the
-    configuration rather than of the heaviest one.
+    (panda at 250 Hz, seeds 107300 and 109597) the braking rows counted on the jerk of the
+    configuration rather than of the heaviest one, and (ur5, seeds 102631 and 103377) a joint
+    past its velocity limit braked with its own torque first.
     """
     from jointshield.bench import soak
 

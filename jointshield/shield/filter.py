@@ -74,21 +74,24 @@ class OwnFirst(NamedTuple):
 def own_first(
     rows: Rows, vn: Array, minv: Array, tau: Array, lower: Array, upper: Array, control_dt: float
 ) -> OwnFirst:
-    r"""Each limited joint first does what it can for its own position row. A position row its
-    own DoF cannot meet this step even at the bound of the box ``[lower, upper]`` (its next-step
-    speed ``vn`` under ``tau`` moved by :math:`(M^{-1})_{ii}\,\Delta t` times the torque left to
-    that bound, the other torques held; a rate limit's box is narrow) fixes that DoF's torque at
-    that bound, and keeps only ``UNREACHABLE_SHARE`` of its weight: the filter then does not buy
-    the speed that joint lacks with the other joints' torques through the inertia coupling, at
-    the price of their own rows. Velocity-limit rows stay with the filter: where the inertia
-    couples two joints strongly (two aligned continuous joints, a near-singular :math:`M`),
-    fixing each at a bound of its own pumps their common motion.
+    r"""Each limited joint first does what it can for its own position row, and each joint
+    already past its velocity limit for its velocity row. Such a row that its own DoF cannot meet
+    this step even at the bound of the box ``[lower, upper]`` (its next-step speed ``vn`` under
+    ``tau`` moved by :math:`(M^{-1})_{ii}\,\Delta t` times the torque left to that bound, the
+    other torques held; a rate limit's box is narrow) fixes that DoF's torque at that bound, and
+    keeps only ``UNREACHABLE_SHARE`` of its weight: the filter then does not buy the speed that
+    joint lacks with the other joints' torques through the inertia coupling, at the price of
+    their own rows. The velocity rows of joints below their limit (``vn`` within the row's
+    ``unit``, the velocity limit) stay with the filter: where the inertia couples two joints
+    strongly (two aligned continuous joints, a near-singular :math:`M`), fixing each at a bound
+    of its own pumps their common motion.
     """
     dof = rows.dof
     gain = np.diag(minv)[dof] * control_dt
-    position = np.arange(dof.size) < rows.positions
-    down = position & (rows.hi < vn + gain * (lower - tau)[dof])
-    up = position & (rows.lo > vn + gain * (upper - tau)[dof])
+    # the position rows, and the velocity rows of joints past their limit
+    first = (np.arange(dof.size) < rows.positions) | (np.abs(vn) > rows.unit)
+    down = first & (rows.hi < vn + gain * (lower - tau)[dof])
+    up = first & (rows.lo > vn + gain * (upper - tau)[dof])
     target, fixed = tau.copy(), np.zeros(tau.size, dtype=bool)
     for k in np.flatnonzero(down | up)[::-1]:  # the first row of a DoF decides
         i = dof[k]
