@@ -205,10 +205,11 @@ class Shield:
         applied torque (``applied=`` on the first call or when the robot reports it,
         :meth:`reset`) and keeps its own history otherwise. Its braking analysis then counts
         the torque as part of the state: a brake whose torque ramps at the rate
-        (:mod:`jointshield.shield.braking`), which sizes the default band and adds rows to the
-        envelope wherever its stopping distance nears the distance left, and velocity rows that
-        leave room to ramp the acceleration down. The recovery and the velocity governor stay
-        within the rate.
+        (:mod:`jointshield.shield.braking`), which sizes the default band (at the jerk every
+        configuration allows) and adds rows to the envelope wherever its stopping distance, at
+        the jerk of the configuration the arm is in, nears the distance left, and velocity rows
+        that leave room to ramp the acceleration down. A joint past its velocity limit brakes
+        with its own torque first. The recovery and the velocity governor stay within the rate.
     gravity:
         ``"included"`` (default): nominal torques in and torques out include :math:`g(q)`.
         ``"robot"``: the robot's torque interface adds :math:`g(q)` itself (Franka, UR direct
