@@ -342,10 +342,10 @@ def test_robust_rows_hold_on_every_plant_within_the_inertia_error(name: str) -> 
 def test_the_braking_rows_count_on_a_share_of_each_joints_own_jerk_here(name: str) -> None:
     """:meth:`Envelope.configuration_jerk` against Pinocchio's ABA: a joint's torque ramped
     alone at its rate for a short time changes its own acceleration at
-    :math:`R_i (M^{-1})_{ii}`; the rows count on ``JERK_SHARE`` of that on the heaviest plant,
-    and never on less than the jerk every configuration allows.
+    :math:`R_i (M^{-1})_{ii}`; the rows count on ``CONFIGURATION_JERK_SHARE`` of that on the
+    heaviest plant, and never on less than the jerk every configuration allows.
     """
-    from jointshield.shield.parameters import JERK_SHARE
+    from jointshield.shield.parameters import CONFIGURATION_JERK_SHARE
 
     r = robot(name)
     e, rate = 0.2, 5.0 * r.effort_limit
@@ -367,7 +367,7 @@ def test_the_braking_rows_count_on_a_share_of_each_joints_own_jerk_here(name: st
             ramped[i] += rate[i] * h
             own[k] = (np.array(pin.aba(r.model, data, q, v, ramped))[i] - a0[i]) / h
         np.testing.assert_allclose(
-            jerk, np.maximum(JERK_SHARE * own / (1.0 + e), shield.parameters.braking_jerk[lim]), rtol=1e-7
+            jerk, np.maximum(CONFIGURATION_JERK_SHARE * own / (1.0 + e), shield.parameters.braking_jerk[lim]), rtol=1e-7
         )
         assert np.all(jerk >= shield.parameters.braking_jerk[lim])
         assert np.any(jerk > 1.5 * shield.parameters.braking_jerk[lim])

@@ -16,7 +16,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .braking import braking_speed_bound, governed_speed_bound, stopping_distance
-from .parameters import BRAKING_WATCH, GOVERNOR_DECAY, POSITION_WEIGHT, SIGMA_MAX, VELOCITY_WEIGHT
+from .parameters import (
+    BRAKING_WATCH,
+    CONFIGURATION_JERK_SHARE,
+    GOVERNOR_DECAY,
+    JERK_SHARE,
+    POSITION_WEIGHT,
+    SIGMA_MAX,
+    VELOCITY_WEIGHT,
+)
 
 Array = NDArray[np.float64]
 #: The acceleration [rad/s²] a recovering joint gathers its speed at, given which side of its
@@ -250,15 +258,19 @@ class Envelope:
 
     def configuration_jerk(self, minv: Array) -> Array:
         r"""The jerk [rad/s³] the braking rows count on per limited DoF at a configuration whose
-        :math:`M^{-1}` is ``minv``: ``JERK_SHARE`` of the joint's own jerk there on the heaviest
-        plant, :math:`R_i (M^{-1})_{ii} / (1 + e)` (its acceleration under its own torque
-        ramping at the rate, the others held). Since :math:`(M^{-1})_{ii} \ge 1/M_{ii}`, never
-        below the brake's own :attr:`RateLimitedBrake.jerk`, which holds at every configuration.
+        :math:`M^{-1}` is ``minv``: ``CONFIGURATION_JERK_SHARE`` of the joint's own jerk there on
+        the heaviest plant, :math:`R_i (M^{-1})_{ii} / (1 + e)` (its acceleration under its own
+        torque ramping at the rate, the others held), and never less than the brake's own
+        :attr:`RateLimitedBrake.jerk` (``JERK_SHARE`` of :math:`R_i / ((1 + e) M_{ii,max})`),
+        which holds at every configuration. It counts on more only where this configuration's
+        own jerk is more than ``JERK_SHARE / CONFIGURATION_JERK_SHARE`` times the heaviest's: a
+        near-singular :math:`M` (two joints nearly aligned) or a light pose.
         """
         brake = self.rate_limited
         assert brake is not None
         lim = self.limited
-        return np.maximum(brake.jerk[lim], brake.jerk[lim] * brake.inertia[lim] * np.diag(minv)[lim])
+        own = brake.jerk[lim] * brake.inertia[lim] * np.diag(minv)[lim]  # JERK_SHARE of R (M⁻¹)ᵢᵢ/(1+e)
+        return np.maximum(brake.jerk[lim], own * (CONFIGURATION_JERK_SHARE / JERK_SHARE))
 
     def _braking_bounds(
         self, ql: Array, v: Array, a: Array, sig: Array, lo: Array, hi: Array, jerk: Array | None = None

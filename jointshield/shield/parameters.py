@@ -35,6 +35,7 @@ __all__ = [
     "BAND_MIN_SHARE",
     "BAND_PERIODS",
     "BRAKING_WATCH",
+    "CONFIGURATION_JERK_SHARE",
     "DAMPING_RATE",
     "GOVERNOR_DECAY",
     "INERTIA_FLOOR",
@@ -101,6 +102,10 @@ ACCELERATION_SAFETY = 1.5
 BRAKING_WATCH = 0.5
 #: Share of a joint's own rate-limited jerk the braking analysis counts on.
 JERK_SHARE = 0.25
+#: Share of a joint's own jerk at the configuration the arm is in that the braking rows count
+#: on (where it is more than ``JERK_SHARE`` of the heaviest configuration's): that jerk changes
+#: as the arm moves while it brakes. ``JERK_SHARE`` itself let panda cross at 1 kHz.
+CONFIGURATION_JERK_SHARE = 0.0625
 #: Share of its weight a filter row keeps once its own joint's torque, at the bound of a rate
 #: limit's box, cannot meet it this step (the filter's ``own_first``): the other joints' rows
 #: come first.
