@@ -43,9 +43,6 @@ class RateLimitedBrake(NamedTuple):
     jerk: Array
     #: Half-width of each limited DoF's held range [rad].
     halfrange: Array
-    #: The largest diagonal inertia :math:`M_{ii,max}` [kg·m²] per DoF ``(nv,)`` that ``jerk``
-    #: is sized from.
-    inertia: Array
 
 
 class Rows(NamedTuple):
@@ -269,7 +266,7 @@ class Envelope:
         brake = self.rate_limited
         assert brake is not None
         lim = self.limited
-        own = brake.jerk[lim] * brake.inertia[lim] * np.diag(minv)[lim]  # JERK_SHARE of R (M⁻¹)ᵢᵢ/(1+e)
+        own = brake.jerk[lim] * self.inertia * np.diag(minv)[lim]  # JERK_SHARE of R (M⁻¹)ᵢᵢ/(1+e)
         return np.maximum(brake.jerk[lim], own * (CONFIGURATION_JERK_SHARE / JERK_SHARE))
 
     def _braking_bounds(

@@ -316,9 +316,7 @@ class Shield:
             self.terms.banded,
             None
             if self.torque_rate is None
-            else RateLimitedBrake(
-                np.array(p.brake_acceleration[iv]), np.array(p.braking_jerk), halfrange, np.array(p.inertia_max)
-            ),
+            else RateLimitedBrake(np.array(p.brake_acceleration[iv]), np.array(p.braking_jerk), halfrange),
             inertia_error,
         )
         self._m_ref = m_max
@@ -425,7 +423,7 @@ class Shield:
         box = self._rate_box(offset, applied)
         sig = self.terms.depth(qa[self._iq])
         free = self._free(qa, va)
-        minv = None if box is None else self.dynamics.inverse_mass(qa, False)
+        minv = self.dynamics.inverse_mass(qa, False) if box is not None and self.govern_velocity else None
         tau = None
         if self.terms.banded and sig.max() <= 0.0:
             tau = self._transparent(qa, va, ta, box, free, minv)
@@ -509,7 +507,8 @@ class Shield:
     ) -> Array | None:
         """Outside every band: the nominal torque (saturated) when no speed would pass its
         velocity limit over the next period and the rate limit allows it, else ``None`` (the
-        full step decides). ``minv`` is :math:`M^{-1}` under a rate limit.
+        full step decides). ``minv`` is :math:`M^{-1}` where the braking rows need it (a rate
+        limit and ``govern_velocity``).
         """
         tau_c = np.minimum(np.maximum(tau, self._neg_effort), self._effort) if self.clip else tau.copy()
         if box is not None and ((tau_c < box[0]) | (tau_c > box[1])).any():
@@ -565,7 +564,7 @@ class Shield:
             a_rows = self.dynamics.forward(q, v, np.minimum(np.maximum(tau_out, lower), upper)) if outside else a
         free = self._free(q, v) if free is None else free
         jerk = None
-        if box is not None:  # the braking rows count on the jerk this configuration gives
+        if box is not None and self.govern_velocity:  # the braking rows count on this configuration's jerk
             minv = self.dynamics.inverse_mass(q, dense) if minv is None else minv
             jerk = self.envelope.configuration_jerk(minv)
         rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v, free), a_rows, free, jerk)
