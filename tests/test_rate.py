@@ -198,6 +198,87 @@ def test_the_robot_gravity_mode_is_the_included_mode_without_g() -> None:
         js.Shield(r, gravity="plant")
 
 
+def test_a_shield_told_the_filter_decides_the_torque_that_comes_out_of_it() -> None:
+    """Behind libfranka's low-pass filter (``Actuator(cutoff=100)``, run here as the independent
+    model of the interface), the shield told the filter (``filter_cutoff``) sends the command
+    whose filtered torque is the one it decided: the interface's output equals the shield's
+    history every period, its change stays within the rate, and away from the limits the
+    nominal command goes out unchanged.
+    """
+    r = robot("panda")
+    shield = js.Shield(r, torque_rate=PANDA_RATE, filter_cutoff=100.0)
+    rng = np.random.default_rng(8)
+    q = r.neutral()
+    held = gravity(r, q)
+    interface = js.Actuator(cutoff=100.0).start(r, q, 1e-3, initial=held)
+    shield.reset(applied=held)
+    moved = unchanged = 0
+    for k in range(200):
+        if k < 100:  # near and past the limits, with nominal torques that jump
+            q = r.random_configuration(rng)
+            lim = np.flatnonzero(r.limited)
+            q[r.q_index[lim]] = np.where(rng.random(lim.size) < 0.5, r.upper[lim], r.lower[lim]) - 0.01
+            nominal = rng.normal(0.0, 1.0, r.nv) * r.effort_limit
+        else:  # mid-range and slow, the arm held against gravity, the nominal a small step away
+            q = 0.5 * (r.upper + r.lower) + rng.uniform(-0.05, 0.05, r.nv)
+            applied = gravity(r, q) + rng.uniform(-0.05, 0.05, r.nv)
+            shield.reset(applied=applied)
+            interface.last = applied.copy()
+            nominal = applied + rng.uniform(-0.5, 0.5, r.nv)
+        v = rng.uniform(-0.2, 0.2, r.nv) * r.velocity_limit * (1.0 if k < 100 else 0.1)
+        before = shield.last_torque
+        command = shield.torque(q, v, nominal)
+        out = interface(command, q)
+        np.testing.assert_allclose(out, shield.last_torque, rtol=0, atol=1e-9 * 87.0)
+        assert np.all(np.abs(out - before) <= PANDA_RATE * 1e-3 * (1 + 1e-9))
+        if k >= 100:
+            unchanged += int(np.array_equal(command, nominal))
+        moved += int(not np.allclose(command, out))
+    assert interface.excess_steps == 0
+    assert unchanged == 100 and moved > 50
+    with pytest.raises(js.ConfigurationError, match="torque_rate"):
+        js.Shield(r, filter_cutoff=100.0)
+
+
+def test_the_prediction_adds_gravity_where_the_robot_does() -> None:
+    """With ``gravity="robot"`` the torques sent exclude g(q): :meth:`Shield.predict` adds it, as
+    the robot does, and agrees with the prediction of a shield whose torques include it,
+    computed here by Pinocchio's ABA period by period.
+    """
+    r = robot("panda")
+    shield = js.Shield(r, torque_rate=PANDA_RATE, gravity="robot", latency=2)
+    rng = np.random.default_rng(9)
+    data = r.model.createData()
+    for _ in range(10):
+        q0, v0 = r.random_configuration(rng), rng.normal(size=r.nv)
+        sent = rng.normal(size=(2, r.nv)) * 5.0
+        q, v = q0.copy(), v0.copy()
+        for u in sent:
+            a = pin.aba(r.model, data, q, v, u + gravity(r, q))
+            q, v = pin.integrate(r.model, q, (v + 0.5e-3 * a) * 1e-3), v + 1e-3 * a
+        qp, vp = shield.predict(q0, v0, sent)
+        np.testing.assert_allclose(qp, q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(vp, v, rtol=0, atol=1e-9)
+
+
+def test_with_a_latency_the_first_command_goes_through_the_told_filter_each_period_it_is_in_flight() -> None:
+    """The shielded controller's first command is taken to be in flight for ``latency`` more
+    periods; behind a told filter the shield's history is then the filter's output after that
+    command as many times over, as the independent interface model gives it.
+    """
+    r = robot("panda")
+    shield = js.Shield(r, torque_rate=PANDA_RATE, filter_cutoff=100.0, latency=2)
+    q = r.neutral()
+    held = gravity(r, q)
+    wrapped = shield.wrap(lambda t, q, v: held + 5.0)
+    wrapped.reset(applied=held)
+    command = wrapped(0.0, q, np.zeros(r.nv))
+    interface = js.Actuator(cutoff=100.0).start(r, q, 1e-3, initial=held)
+    for _ in range(1 + shield.latency):
+        out = interface(command, q)
+    np.testing.assert_allclose(shield.last_torque, out, rtol=0, atol=1e-12)
+
+
 def test_the_torque_rate_is_validated() -> None:
     r = robot("panda")
     for bad in (0.0, -1.0, [1.0, 2.0], np.nan):
@@ -377,7 +458,8 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
     """:func:`own_first` against a direct computation by Pinocchio's ABA: a joint is fixed at a
     bound of the box exactly when its position row, or its velocity row with the joint past its
     velocity limit, stays unmet with only its own torque moved to that bound (the velocity rows
-    of joints below their limit never fix one), and only those rows lose weight; the filter then
+    of joints below their limit never fix one; a row whose bounds cross, unmet both ways, fixes
+    the joint at the bound that brakes it), and only those rows lose weight; the filter then
     keeps the fixed torques.
     """
     from jointshield.shield.envelope import Rows
@@ -388,7 +470,7 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
     data = r.model.createData()
     rng = np.random.default_rng(5)
     dt = 1e-3
-    fixed_seen = free_seen = overspeed_fixed = 0
+    fixed_seen = free_seen = overspeed_fixed = crossed_fixed = 0
     for _ in range(40):
         q = r.random_configuration(rng)
         v = rng.uniform(-1.0, 1.0, r.nv) * r.velocity_limit
@@ -400,7 +482,12 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
         want = rng.uniform(-0.03, 0.03, r.nv)
         positions = int(rng.integers(2, r.nv))  # the rest are velocity rows
         limit = r.velocity_limit * rng.uniform(0.5, 1.5, r.nv)  # some joints past it, some below
-        rows = Rows(dof, vn + want - 0.001, vn + want, np.full(r.nv, 1e6), limit, positions)
+        lo, hi = vn + want - 0.001, vn + want
+        # some velocity rows whose bounds cross (a governor forbidding the decay it asks for)
+        cross = (dof >= positions) & (rng.random(r.nv) < 0.5)
+        lo, hi = np.where(cross, vn + 0.02, lo), np.where(cross, vn - 0.02, hi)
+        limit = np.where(cross, 0.5 * np.abs(vn), limit)  # such a joint is past its limit
+        rows = Rows(dof, lo, hi, np.full(r.nv, 1e6), limit, positions)
         minv = np.linalg.inv(pin.crba(r.model, data, q))
         first = own_first(rows, vn, minv, tau, lower, upper, dt)
         for i in dof:
@@ -412,6 +499,9 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
             down, up = rows.hi[i] < reach["lower"] - 1e-12, rows.lo[i] > reach["upper"] + 1e-12
             if i >= positions and abs(vn[i]) <= limit[i]:
                 down = up = False
+            if down and up:  # bounds that cross: the joint brakes toward zero speed
+                down, up = vn[i] >= 0.0, vn[i] < 0.0
+                crossed_fixed += 1
             assert first.fixed[i] == (down or up)
             if down or up:
                 assert first.tau[i] == (lower[i] if down else upper[i])
@@ -424,7 +514,54 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
         out = filter_torque(v, tau, a, rows, minv, np.array(r.effort_limit), lower, upper, dt, own=True)
         np.testing.assert_array_equal(out.tau[first.fixed], first.tau[first.fixed])
         assert np.all(out.tau >= lower - 1e-9) and np.all(out.tau <= upper + 1e-9)
-    assert fixed_seen > 10 and free_seen > 10 and overspeed_fixed > 3
+    assert fixed_seen > 10 and free_seen > 10 and overspeed_fixed > 3 and crossed_fixed > 3
+
+
+def test_a_recovering_joint_pushes_until_its_acceleration_back_is_twice_its_gather_rate() -> None:
+    """:func:`own_first` with a :class:`Recovery`: a recovering joint whose row its torque cannot
+    meet this step is fixed, within the box, at the torque whose acceleration back (the other
+    torques as applied now, by Pinocchio's ABA) is ``GATHER_HEADROOM`` times its gather rate;
+    rows of joints that are not recovering still go to the bound of the box.
+    """
+    from jointshield.shield.envelope import Rows
+    from jointshield.shield.filter import Recovery, own_first
+    from jointshield.shield.parameters import GATHER_HEADROOM
+
+    r = robot("panda")
+    data = r.model.createData()
+    rng = np.random.default_rng(11)
+    dt = 1e-3
+    capped = edge = 0
+    for _ in range(40):
+        q = r.random_configuration(rng)
+        v = rng.uniform(-0.5, 0.5, r.nv) * r.velocity_limit
+        held = rng.uniform(-0.5, 0.5, r.nv) * r.effort_limit
+        tau = held + rng.uniform(-1.0, 1.0, r.nv)
+        lower, upper = held - 5.0, held + 5.0  # a wide box, so the cap lands inside it
+        a = np.array(pin.aba(r.model, data, q, v, tau))
+        a_held = np.array(pin.aba(r.model, data, q, v, held))
+        vn = v + a * dt
+        dof = np.arange(r.nv)
+        up = rng.random(r.nv) < 0.5  # the side each row pushes to, 5 rad/s out of reach
+        lo, hi = np.where(up, vn + 5.0, -np.inf), np.where(up, np.inf, vn - 5.0)
+        recovering = rng.random(r.nv) < 0.5
+        rows = Rows(dof, lo, hi, np.full(r.nv, 1e6), r.velocity_limit, r.nv, recovering)
+        gather = rng.uniform(2.0, 20.0, r.nv)
+        minv = np.linalg.inv(pin.crba(r.model, data, q))
+        first = own_first(rows, vn, minv, tau, lower, upper, dt, Recovery(gather, held, a_held))
+        assert first.fixed.all()
+        for i in dof:
+            if not recovering[i]:
+                assert first.tau[i] == (upper[i] if up[i] else lower[i])
+                edge += 1
+                continue
+            if lower[i] < first.tau[i] < upper[i]:
+                moved = held.copy()
+                moved[i] = first.tau[i]
+                back = float(pin.aba(r.model, data, q, v, moved)[i])
+                assert back == pytest.approx(GATHER_HEADROOM * gather[i] * (1.0 if up[i] else -1.0), abs=1e-6)
+                capped += 1
+    assert capped > 20 and edge > 20
 
 
 @pytest.mark.parametrize(("cutoff", "dt"), [(100.0, 1e-3), (100.0, 4e-3), (30.0, 1e-3), (None, 1e-3)])
@@ -463,15 +600,17 @@ def test_a_told_inertia_error_holds_xarm7_where_the_untold_shield_fails(scenario
 
 
 @pytest.mark.slow
-def test_told_the_filter_lag_panda_keeps_its_speeds() -> None:
+def test_told_the_filter_panda_keeps_its_speeds() -> None:
     """Behind libfranka's 100 Hz filter and one period of delay, the shield told only the delay
-    overshoots the velocity limit by more than 5 %; told the filter's lag too, it does not.
+    overshoots the velocity limit by more than 5 %; told the filter's lag as latency it keeps
+    1.05 ×; told the filter itself, it does better than that.
     """
     lag = js.Actuator(cutoff=100.0).lag(1e-3)
-    _, delay_only = scenario_run("panda", "delay1", cutoff=100.0, latency=1)
-    depth, told = scenario_run("panda", "delay1", cutoff=100.0, latency=1 + lag)
-    assert delay_only > 1.05
-    assert depth == 0.0 and told <= 1.05
+    _, delay_only = scenario_run("panda", "delay1", cutoff=100.0, latency=1, filter_cutoff=None)
+    _, told_lag = scenario_run("panda", "delay1", cutoff=100.0, latency=1 + lag, filter_cutoff=None)
+    depth, told = scenario_run("panda", "delay1", cutoff=100.0, latency=1)
+    assert delay_only > 1.05 and told_lag <= 1.05
+    assert depth == 0.0 and told < told_lag
 
 
 @pytest.mark.slow
@@ -486,14 +625,19 @@ def test_told_the_filter_lag_panda_keeps_its_speeds() -> None:
         ("panda", 109597),
         ("ur5", 102631),
         ("ur5", 103377),
+        ("panda", 106280),
+        ("xarm7", 102771),
+        ("xarm7", 100091),
     ],
 )
 def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
     """Rate-limited soak rollouts that crossed before the rows were robust to the inertia error,
     each joint did what it could for its own rows first, the shield was told the filter's lag,
     (panda at 250 Hz, seeds 107300 and 109597) the braking rows counted on the jerk of the
-    configuration rather than of the heaviest one, and (ur5, seeds 102631 and 103377) a joint
-    past its velocity limit braked with its own torque first.
+    configuration rather than of the heaviest one, (ur5, seeds 102631 and 103377) a joint past
+    its velocity limit braked with its own torque first, (panda at 250 Hz behind the filter,
+    106280, and xarm7, 102771) a velocity row whose bounds cross braked its joint and the
+    shield was told the filter, and (xarm7, 100091) a recovering joint's push was capped.
     """
     from jointshield.bench import soak
 

@@ -17,8 +17,9 @@ and the torque applied at the start (the arm held against gravity), in these sce
 * ``delay1``: the first lower PD with one control period of delay, the shield told
   ``latency=1``.
 
-Behind the low-pass filter (``--cutoff``) the shield is told, on top, the periods the filter
-delays the torque by (:meth:`~jointshield.Actuator.lag`: 2 for 100 Hz at 1 kHz).
+Behind the low-pass filter (``--cutoff``) the shield is told the filter too
+(``filter_cutoff``): it decides the torque that comes out of the filter and sends the command
+that gives it.
 
 For each: the deepest crossing of a URDF limit [rad], the peak ``|v|/v_max``, and the periods
 whose command changed faster than the rate.
@@ -122,7 +123,7 @@ def run_scenario(
 ) -> RateRun:
     """Run one scenario of :func:`rate_scenarios` behind the rate clamp (and ``cutoff`` [Hz]).
     ``shield_options`` override the shield's options (by default the scenario's
-    ``inertia_error`` and its delay plus the filter's lag as ``latency``).
+    ``inertia_error``, its delay as ``latency`` and the filter as ``filter_cutoff``).
     """
     sc = rate_scenarios(robot)[name]
     rate = torque_rate_for(robot)
@@ -130,7 +131,7 @@ def run_scenario(
     controller = sc.nominal
     actuator = Actuator(torque_rate=rate, cutoff=cutoff)
     if shielded:
-        options = {"latency": sc.delay + actuator.lag(1e-3), "inertia_error": sc.inertia_error, **shield_options}
+        options = {"latency": sc.delay, "filter_cutoff": cutoff, "inertia_error": sc.inertia_error, **shield_options}
         wrapped = Shield(robot, torque_rate=rate, **options).wrap(sc.nominal)
         wrapped.reset(applied=held)
         controller = wrapped

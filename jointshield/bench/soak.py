@@ -185,7 +185,9 @@ def _robot(name: str) -> Robot:
 
 
 @cache
-def cached_shield(name: str, control_dt: float, latency: int, kind: str, rate_limited: bool = False) -> Shield:
+def cached_shield(
+    name: str, control_dt: float, latency: int, kind: str, rate_limited: bool = False, cutoff: float | None = None
+) -> Shield:
     """The shield of a rollout, built once per robot, period, latency, kind and actuator: the
     told one is told the latency, the inertia error and, behind the rate-limited actuator, its
     rate (:func:`~jointshield.bench.scenarios.torque_rate_for`); the default one nothing.
@@ -196,7 +198,13 @@ def cached_shield(name: str, control_dt: float, latency: int, kind: str, rate_li
     margin = np.minimum(TOLD_MARGIN, 2.0 * MARGIN_SHARE * (r.upper - r.lower))
     rate = torque_rate_for(r) if rate_limited else None
     return Shield(
-        r, control_dt=control_dt, latency=latency, inertia_error=INERTIA_ERROR, margin=margin, torque_rate=rate
+        r,
+        control_dt=control_dt,
+        latency=latency,
+        inertia_error=INERTIA_ERROR,
+        margin=margin,
+        torque_rate=rate,
+        filter_cutoff=cutoff if rate_limited else None,
     )
 
 
@@ -377,8 +385,7 @@ def run_rollout(
     ro = draw_rollout(robot, seed, faults, shield_kind, rate_limited)
     r = _robot(robot)
     told_rate = ro.rate_limited and ro.shield == "told"
-    lag = Actuator(cutoff=ro.cutoff).lag(ro.control_dt) if told_rate else 0
-    shield = cached_shield(robot, ro.control_dt, ro.delay + lag, ro.shield, told_rate)
+    shield = cached_shield(robot, ro.control_dt, ro.delay, ro.shield, told_rate, ro.cutoff)
     rng = np.random.default_rng([seed, 1])
     q0, v0 = _start(r, shield, ro, rng)
     # a start outside the held range runs until the shield can have brought it back, and then some

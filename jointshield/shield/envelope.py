@@ -60,6 +60,10 @@ class Rows(NamedTuple):
     #: The number of position rows (toward the held limits), which come first; the rest are
     #: velocity-limit rows.
     positions: int = 0
+    #: Under a rate limit, per row, whether it is the recovery row of a joint past the frozen
+    #: depth (:func:`~jointshield.shield.filter.own_first` caps that joint's push); ``None``
+    #: without a rate limit.
+    recovering: NDArray[np.bool_] | None = None
 
 
 def decayed(bound: Array, v: Array, upper: bool) -> Array:
@@ -199,6 +203,7 @@ class Envelope:
             lo_p, hi_p = self._braking_bounds(ql, v, a, sig, lo_p, hi_p, jerk)
         keep = np.isfinite(lo_p) | np.isfinite(hi_p)
         dofs, los, his = [self.limited[keep]], [lo_p[keep]], [hi_p[keep]]
+        recovering = [(sig >= SIGMA_MAX)[keep]]
         ws, units = [np.full(int(keep.sum()), POSITION_WEIGHT)], [self.reference_speed[keep]]
         vr = self.velocity_rows
         if self.govern_velocity and vr.size:
@@ -219,10 +224,12 @@ class Envelope:
                 )
             ws.append(np.full(vr.size, VELOCITY_WEIGHT if self.rate_limited is None else POSITION_WEIGHT))
             units.append(cap)
+            recovering.append(np.zeros(vr.size, dtype=bool))
         dof, lo, hi = np.concatenate(dofs), np.concatenate(los), np.concatenate(his)
         if self.inertia_error and a_free is not None:
             lo, hi = self.robust(dof, v, a_free, lo, hi)
-        return Rows(dof, lo, hi, np.concatenate(ws), np.concatenate(units), int(keep.sum()))
+        out = np.concatenate(recovering) if self.rate_limited is not None else None
+        return Rows(dof, lo, hi, np.concatenate(ws), np.concatenate(units), int(keep.sum()), out)
 
     def robust(self, dof: NDArray[np.intp], v: Array, a_free: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
         r"""Bounds ``(lo, hi)`` on the plant's next-step speeds of the DoFs ``dof`` turned into

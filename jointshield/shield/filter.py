@@ -16,11 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .envelope import Rows
-from .parameters import UNREACHABLE_SHARE
+from .parameters import GATHER_HEADROOM, UNREACHABLE_SHARE
 
 Array = NDArray[np.float64]
 
-__all__ = ["Filtered", "OwnFirst", "filter_torque", "own_first", "soft_rows_least_squares"]
+__all__ = ["Filtered", "OwnFirst", "Recovery", "filter_torque", "own_first", "soft_rows_least_squares"]
 
 
 class Filtered(NamedTuple):
@@ -60,6 +60,17 @@ def soft_rows_least_squares(A: Array, w: Array, bl: Array, bu: Array) -> Array:
     return np.clip(np.asarray(res.x[:n], dtype=float), lo[:n], hi[:n])
 
 
+class Recovery(NamedTuple):
+    """What caps the push of a recovering joint in :func:`own_first`, per DoF ``(nv,)``."""
+
+    #: The acceleration [rad/s²] a recovering joint gathers its speed at (``inf`` where none).
+    gather: Array
+    #: The torque applied now [N·m].
+    held: Array
+    #: The model's acceleration under :attr:`held` [rad/s²].
+    a_held: Array
+
+
 class OwnFirst(NamedTuple):
     """What :func:`own_first` decides."""
 
@@ -72,7 +83,14 @@ class OwnFirst(NamedTuple):
 
 
 def own_first(
-    rows: Rows, vn: Array, minv: Array, tau: Array, lower: Array, upper: Array, control_dt: float
+    rows: Rows,
+    vn: Array,
+    minv: Array,
+    tau: Array,
+    lower: Array,
+    upper: Array,
+    control_dt: float,
+    recovery: Recovery | None = None,
 ) -> OwnFirst:
     r"""Each limited joint first does what it can for its own position row, and each joint
     already past its velocity limit for its velocity row. Such a row that its own DoF cannot meet
@@ -84,21 +102,41 @@ def own_first(
     their own rows. The velocity rows of joints below their limit (``vn`` within the row's
     ``unit``, the velocity limit) stay with the filter: where the inertia couples two joints
     strongly (two aligned continuous joints, a near-singular :math:`M`), fixing each at a bound
-    of its own pumps their common motion.
+    of its own pumps their common motion. A velocity row whose bounds cross (the governor
+    forbidding the deceleration the decay asks for) fixes the joint at the bound that brakes it.
+
+    With ``recovery``, a recovering joint (a row in :attr:`Rows.recovering`) pushes no further
+    than the torque at which, the other torques as applied now, its acceleration back is
+    ``GATHER_HEADROOM`` times its gather rate (within the box): behind a narrow box, a joint
+    pushed to the bound of the box until its speed meets the row has gathered an acceleration
+    its torque then takes as long to ramp down, and in a light configuration (a small
+    :math:`M_{ii}`) it overshoots by many times its velocity limit.
     """
     dof = rows.dof
-    gain = np.diag(minv)[dof] * control_dt
+    m = np.diag(minv)[dof]
+    gain = m * control_dt
     # the position rows, and the velocity rows of joints past their limit
     first = (np.arange(dof.size) < rows.positions) | (np.abs(vn) > rows.unit)
     down = first & (rows.hi < vn + gain * (lower - tau)[dof])
     up = first & (rows.lo > vn + gain * (upper - tau)[dof])
+    # a row whose bounds cross (a governor that forbids the deceleration its decay asks for)
+    # brakes the joint: toward zero speed
+    both = down & up
+    down, up = down & ~(both & (vn < 0.0)), up & ~(both & (vn >= 0.0))
+    push = np.where(down, lower[dof], upper[dof])
+    if recovery is not None and rows.recovering is not None:
+        capped = rows.recovering & (down | up)
+        if capped.any():
+            want = GATHER_HEADROOM * np.where(down, -recovery.gather[dof], recovery.gather[dof])
+            cap = recovery.held[dof] + (want - recovery.a_held[dof]) / m
+            push = np.where(capped, np.clip(cap, lower[dof], upper[dof]), push)
     target, fixed = tau.copy(), np.zeros(tau.size, dtype=bool)
     for k in np.flatnonzero(down | up)[::-1]:  # the first row of a DoF decides
         i = dof[k]
-        target[i] = lower[i] if down[k] else upper[i]
+        target[i] = push[k]
         fixed[i] = True
     weight = np.where(down | up, rows.weight * UNREACHABLE_SHARE, rows.weight)
-    return OwnFirst(target, fixed, Rows(dof, rows.lo, rows.hi, weight, rows.unit, rows.positions))
+    return OwnFirst(target, fixed, Rows(dof, rows.lo, rows.hi, weight, rows.unit, rows.positions, rows.recovering))
 
 
 def filter_torque(
@@ -112,13 +150,15 @@ def filter_torque(
     upper: Array,
     control_dt: float,
     own: bool = False,
+    recovery: Recovery | None = None,
 ) -> Filtered:
     r"""The torque nearest to ``tau`` within the box ``[lower, upper]`` [N·m] (the effort limits,
     and a rate limit's reach from the last torque) whose next-step speeds
     :math:`v + \ddot q\,\Delta t` stay inside ``rows``; ``a`` is the acceleration under ``tau``
     and changes by :math:`M^{-1}\Delta\tau`. Torques are measured in units of ``scale`` (the
     effort limits, 1 where a DoF has none). With ``own``, each joint first does what it can for
-    its own rows (:func:`own_first`) and the rest is solved over the other torques.
+    its own rows (:func:`own_first`, with ``recovery``) and the rest is solved over the other
+    torques.
     """
     r = rows.dof.size
     dof, unit = rows.dof, rows.unit
@@ -126,7 +166,7 @@ def filter_torque(
     a0 = a + minv @ (tau0 - tau)
     free = np.arange(v.size)
     if own:
-        first = own_first(rows, v[dof] + a0[dof] * control_dt, minv, tau0, lower, upper, control_dt)
+        first = own_first(rows, v[dof] + a0[dof] * control_dt, minv, tau0, lower, upper, control_dt, recovery)
         a0 = a0 + minv @ (first.tau - tau0)
         tau0, rows, free = first.tau, first.rows, np.flatnonzero(~first.fixed)
     vn = v[dof] + a0[dof] * control_dt

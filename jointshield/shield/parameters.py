@@ -37,6 +37,7 @@ __all__ = [
     "BRAKING_WATCH",
     "CONFIGURATION_JERK_SHARE",
     "DAMPING_RATE",
+    "GATHER_HEADROOM",
     "GOVERNOR_DECAY",
     "INERTIA_FLOOR",
     "JERK_SHARE",
@@ -110,6 +111,11 @@ CONFIGURATION_JERK_SHARE = 0.0625
 #: limit's box, cannot meet it this step (the filter's ``own_first``): the other joints' rows
 #: come first.
 UNREACHABLE_SHARE = 0.1
+#: How many times its gather rate a recovering joint's acceleration back may reach under a rate
+#: limit before it stops pushing its own torque further (the filter's ``own_first``): 1 left
+#: recoveries behind their plan (the torque ramps up first), 4 let a light xarm7 configuration
+#: run away.
+GATHER_HEADROOM = 2.0
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9
 

@@ -37,26 +37,36 @@ shield is sized from), ``terms`` (the barrier maps), ``dynamics`` (the two close
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from ..actuator import low_pass_gain
 from ..barriers import Banded, Barrier
 from ..errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
 from ..robot import Robot
 from ..validation import flag, real_array, real_number, torque_rates, vector, whole_number
 from .dynamics import ClosedLoop
-from .envelope import Envelope, RateLimitedBrake
-from .filter import filter_torque
+from .envelope import Envelope, GatherRate, RateLimitedBrake
+from .filter import Recovery, filter_torque
 from .parameters import ShieldParameters, derive_parameters
 from .terms import BarrierTerms
 
 Array = NDArray[np.float64]
 Controller = Callable[[float, Array, Array], ArrayLike]
 
-__all__ = ["Controller", "Shield", "ShieldedController"]
+__all__ = ["Controller", "RateBox", "Shield", "ShieldedController"]
+
+
+class RateBox(NamedTuple):
+    """The torques [N·m] (with gravity) a rate limit allows this step, ``(nv,)`` each."""
+
+    lower: Array
+    upper: Array
+    #: The torque applied now, which the box is centred on (within the effort limits).
+    held: Array
 
 
 def _smoothstep(x: Array) -> Array:
@@ -239,6 +249,7 @@ class Shield:
         inertia_error: float = 0.0,
         latency: int = 0,
         torque_rate: ArrayLike | None = None,
+        filter_cutoff: float | None = None,
         gravity: Literal["included", "robot"] = "included",
         samples: int = 256,
         seed: int = 0,
@@ -289,6 +300,15 @@ class Shield:
         #: ``"robot"``: nominal torques in and torques out exclude :math:`g(q)` (the robot adds it).
         self.gravity = gravity
         self._step = None if self.torque_rate is None else self.torque_rate * dt
+        if filter_cutoff is not None and self.torque_rate is None:
+            raise ConfigurationError(
+                "filter_cutoff models the low-pass filter of a rate-limited torque interface; give torque_rate too"
+            )
+        #: The cut-off [Hz] of the interface's low-pass filter the shield is told of, or ``None``.
+        self.filter_cutoff = None if filter_cutoff is None else real_number(filter_cutoff, "filter_cutoff")
+        #: The filter's gain per period (1 without one): it passes on ``y + filter_gain (u − y)``
+        #: for a command ``u``, ``y`` the torque it passed on before.
+        self.filter_gain = low_pass_gain(self.filter_cutoff, dt)
         self._last: Array | None = None
 
     def _setup(self, barrier: Barrier | None, inertia_error: float) -> None:
@@ -403,7 +423,8 @@ class Shield:
         With a ``torque_rate`` it reads the shield's torque history but does not add to it.
         """
         qa, va, ta, offset = self._inputs(q, v, tau_nominal)
-        return self._shielded(qa, va, ta, dense=False, box=self._rate_box(offset, None))[1]
+        box = self._rate_box(offset, None)
+        return self._shielded(qa, va, self._filtered(ta, offset), dense=False, box=box)[1]
 
     def torque(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike, applied: ArrayLike | None = None) -> Array:
         r"""The torque to send to the robot for one control step, ``(nv,)`` [N·m].
@@ -419,14 +440,17 @@ class Shield:
         this method returned last. With ``gravity="robot"``, ``tau_nominal``, ``applied`` and the
         result exclude :math:`g(q)`.
         """
-        qa, va, ta, offset = self._inputs(q, v, tau_nominal)
+        qa, va, command, offset = self._inputs(q, v, tau_nominal)
         box = self._rate_box(offset, applied)
+        ta = self._filtered(command, offset)
         sig = self.terms.depth(qa[self._iq])
         free = self._free(qa, va)
         minv = self.dynamics.inverse_mass(qa, False) if box is not None and self.govern_velocity else None
         tau = None
         if self.terms.banded and sig.max() <= 0.0:
             tau = self._transparent(qa, va, ta, box, free, minv)
+            if tau is not None and self.filter_gain != 1.0 and np.array_equal(tau, ta):
+                return self._sent(tau, offset, command)  # the nominal command itself gives it
         if tau is None:
             tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box, free=free, minv=minv)[0]
         return self._sent(tau, offset)
@@ -440,12 +464,13 @@ class Shield:
         """
         qa, va, ta, offset = self._inputs(q, v, tau_nominal)
         box = self._rate_box(offset, applied)
-        return self._sent(self._shielded(qa, va, ta, dense=True, box=box)[0], offset)
+        return self._sent(self._shielded(qa, va, self._filtered(ta, offset), dense=True, box=box)[0], offset)
 
     def acceleration_dense(self, q: ArrayLike, v: ArrayLike, tau_nominal: ArrayLike) -> Array:
         """Dense reference for :meth:`acceleration`."""
         qa, va, ta, offset = self._inputs(q, v, tau_nominal)
-        return self._shielded(qa, va, ta, dense=True, box=self._rate_box(offset, None))[1]
+        box = self._rate_box(offset, None)
+        return self._shielded(qa, va, self._filtered(ta, offset), dense=True, box=box)[1]
 
     def reset(self, applied: ArrayLike | None = None) -> None:
         """Forget the torque history, or set it to the torque ``applied`` now [N·m], ``(nv,)``
@@ -470,7 +495,7 @@ class Shield:
         offset = self.dynamics.gravity(qa)
         return qa, va, ta + offset, offset
 
-    def _rate_box(self, offset: Array | None, applied: ArrayLike | None) -> tuple[Array, Array] | None:
+    def _rate_box(self, offset: Array | None, applied: ArrayLike | None) -> RateBox | None:
         """The torques [N·m] (with gravity) the rate limit allows this step, clipped to the
         effort limits, or ``None`` without a rate limit. Where the two do not meet (a torque
         applied beyond the effort limit), the torque moves back at the full rate.
@@ -488,20 +513,41 @@ class Shield:
         lo = np.maximum(self._box[0], last - self._step)
         hi = np.minimum(self._box[1], last + self._step)
         back = last + np.clip(np.clip(last, *self._box) - last, -self._step, self._step)
-        return np.where(lo > hi, back, lo), np.where(lo > hi, back, hi)
+        return RateBox(np.where(lo > hi, back, lo), np.where(lo > hi, back, hi), last)
 
-    def _sent(self, tau: Array, offset: Array | None) -> Array:
+    def _filtered(self, command: Array, offset: Array | None) -> Array:
+        """The torque [N·m] (with gravity) the interface's low-pass filter passes on for
+        ``command`` (with gravity), from the torque it passes on now (:attr:`last_torque`);
+        ``command`` itself without a filter.
+        """
+        if self.filter_gain == 1.0 or self._last is None:
+            return command
+        last = self._last if offset is None else self._last + offset
+        return last + self.filter_gain * (command - last)
+
+    def _sent(self, tau: Array, offset: Array | None, command: Array | None = None) -> Array:
+        """The command [N·m] (in the robot's convention) that has the interface pass on the
+        torque ``tau`` (with gravity): ``tau`` itself without a filter, else the command the
+        filter turns into ``tau`` (``command`` when given, the one known to give it); the
+        history becomes ``tau``.
+        """
         out = tau if offset is None else tau - offset
-        if self._step is not None:
-            self._last = out.copy()
-        return out
+        if self._step is None:
+            return out
+        last, self._last = self._last, out.copy()
+        if self.filter_gain == 1.0:
+            return out
+        if command is not None:
+            return command if offset is None else command - offset
+        assert last is not None
+        return last + (out - last) / self.filter_gain
 
     def _transparent(
         self,
         q: Array,
         v: Array,
         tau: Array,
-        box: tuple[Array, Array] | None,
+        box: RateBox | None,
         free: Array | None,
         minv: Array | None = None,
     ) -> Array | None:
@@ -511,7 +557,7 @@ class Shield:
         limit and ``govern_velocity``).
         """
         tau_c = np.minimum(np.maximum(tau, self._neg_effort), self._effort) if self.clip else tau.copy()
-        if box is not None and ((tau_c < box[0]) | (tau_c > box[1])).any():
+        if box is not None and ((tau_c < box.lower) | (tau_c > box.upper)).any():
             return None
         vr = self.envelope.velocity_rows
         cap = self.envelope.speed_limit
@@ -537,7 +583,7 @@ class Shield:
         *,
         dense: bool,
         sig: Array | None = None,
-        box: tuple[Array, Array] | None = None,
+        box: RateBox | None = None,
         free: Array | None = None,
         minv: Array | None = None,
     ) -> tuple[Array, Array]:
@@ -555,7 +601,7 @@ class Shield:
         tau_in = self._input(tau, v[iv], sig, f1)
         solve = self.dynamics.dense if dense else self.dynamics.fast
         tau_out, a = solve(q, v, tau_in, f1, f2)
-        lower, upper = self._box if box is None else box
+        lower, upper = self._box if box is None else (box.lower, box.upper)
         if box is None:
             outside = self.clip and bool((np.abs(tau_out) > self._effort).any())
             a_rows = a
@@ -567,18 +613,28 @@ class Shield:
         if box is not None and self.govern_velocity:  # the braking rows count on this configuration's jerk
             minv = self.dynamics.inverse_mass(q, dense) if minv is None else minv
             jerk = self.envelope.configuration_jerk(minv)
-        rows = self.envelope.rows(ql, v, sig, f1, self._gather_rate(q, v, free), a_rows, free, jerk)
+        gather = self._gather_rate(q, v, free)
+        rows = self.envelope.rows(ql, v, sig, f1, gather, a_rows, free, jerk)
         vn = v[rows.dof] + a[rows.dof] * self.control_dt
         if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
             minv = self.dynamics.inverse_mass(q, dense) if minv is None else minv
+            recovery = None if box is None else self._recovery(ql, tau_out, a, minv, box, gather)
             tau_out, a, _ = filter_torque(
-                v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, own=box is not None
+                v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, box is not None, recovery
             )
         if box is not None:
             np.minimum(np.maximum(tau_out, lower, out=tau_out), upper, out=tau_out)
         elif self.clip:
             np.minimum(np.maximum(tau_out, self._neg_effort, out=tau_out), self._effort, out=tau_out)
         return tau_out, a
+
+    def _recovery(self, ql: Array, tau: Array, a: Array, minv: Array, box: RateBox, gather: GatherRate) -> Recovery:
+        """What caps a recovering joint's push in the filter: the gather rate per DoF, the torque
+        applied now and the model's acceleration under it (``a`` is the one under ``tau``).
+        """
+        rate = np.full(self.robot.nv, np.inf)
+        rate[self._iv] = gather(ql > self.envelope.center)
+        return Recovery(rate, box.held, a + minv @ (box.held - tau))
 
     def _check_outside(self, ql: Array, sig: Array) -> None:
         """With ``outside="raise"``: :class:`OutsideLimitsError` for joints past their URDF limit."""
@@ -627,6 +683,8 @@ class Shield:
         for tau in taus.reshape(-1, self.robot.nv):
             if not np.all(np.isfinite(tau)):
                 raise InvalidInputError(f"sent has non-finite entries: {tau.tolist()}")
+            if self.gravity == "robot":  # the robot adds g(q) to what it is sent
+                tau = tau + self.dynamics.gravity(qa)
             a = pin.aba(model, data, qa, va, tau)
             qa = pin.integrate(model, qa, (va + 0.5 * dt * a) * dt)
             va = va + dt * a
@@ -674,9 +732,32 @@ class ShieldedController:
         sent = self._sent
         if sent:
             tau = shield.torque(*shield.predict(q, v, np.array(sent)), tau_nom)
-            sent.append(tau.copy())
+            sent.append(self._passed_on(tau))
             del sent[: -shield.latency]
         else:  # the first call: no torque sent yet, the one returned is taken to be in flight too
             tau = shield.torque(q, v, tau_nom)
-            sent.extend(tau.copy() for _ in range(shield.latency))
+            sent.extend(self._in_flight(tau))
         return tau
+
+    def _passed_on(self, tau: Array) -> Array:
+        """The torque the interface passes on for the command ``tau``: behind a told filter,
+        the shield's history; else ``tau``.
+        """
+        last = self.shield.last_torque
+        return last if self.shield.filter_cutoff is not None and last is not None else tau.copy()
+
+    def _in_flight(self, tau: Array) -> list[Array]:
+        """The torques the joints get in the ``latency`` periods the first command ``tau`` is
+        in flight for: ``tau``; behind a told filter, the filter's output as it gets ``tau``
+        again each period (the shield's history then ends there).
+        """
+        shield = self.shield
+        last = shield.last_torque
+        if shield.filter_cutoff is None or last is None:
+            return [tau.copy() for _ in range(shield.latency)]
+        out = []
+        for _ in range(shield.latency):
+            last = last + shield.filter_gain * (tau - last)
+            out.append(last)
+        shield.reset(last)
+        return out
