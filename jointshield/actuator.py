@@ -85,9 +85,9 @@ class Actuator:
     def lag(self, control_dt: float) -> int:
         r"""The whole control periods by which the low-pass filter delays the command: its mean
         delay :math:`(1 - \gamma)/\gamma = 1/(2\pi f_c \Delta t)` periods, rounded up (0 without
-        a filter; 2 for libfranka's 100 Hz at 1 kHz). Add it to the ``latency`` of the
-        :class:`~jointshield.Shield` behind this interface: the shield then plans for the torque
-        that reaches the joints, not the one it sends.
+        a filter; 2 for libfranka's 100 Hz at 1 kHz): the delay a controller that is not told
+        of the filter sees. A :class:`~jointshield.Shield` told the filter
+        (``filter_cutoff=cutoff``) sees none: it decides the filter's output itself.
         """
         g = self.gain(control_dt)
         return 0 if g == 1.0 else math.ceil((1.0 - g) / g - 1e-9)

@@ -41,13 +41,13 @@ period's applied torque to :math:`R\,\Delta t` per joint (:class:`~jointshield.A
 5 effort limits per second elsewhere), starting from the model's :math:`g(q_0)`, in half of
 those rollouts after libfranka's 100 Hz low-pass filter (:data:`RATE_CUTOFF`). The told shield
 is then also told the rate (``torque_rate=R``), the torque applied at the start
-(``reset(applied=g(q0))``) and, behind the filter, the periods it delays the torque by on top of
-the loop's delay (:meth:`~jointshield.Actuator.lag`), and the start's speeds toward a limit are
+(``reset(applied=g(q0))``) and, behind the filter, the filter (``filter_cutoff``), and the
+start's speeds toward a limit are
 bounded by the distance the rate-limited brake needs
 (:func:`~jointshield.shield.braking.stopping_distance`); ``--shield default`` is not told. In
 ``wide``, the disturbance on the command goes through the clamp with it. The result records the periods the actuator counted as too fast (``rate_excess_steps``)
 and the largest change of the shield's own torque over :math:`R\,\Delta t`
-(``torque_step_ratio``).
+(``torque_step_ratio``; behind a told filter, of the filter's output the shield decided).
 
 A rollout *violates* when a limited joint is outside its URDF limits after every joint has been
 inside the range the shield holds (at least half its ``margin`` inside the URDF limits), or when
@@ -145,7 +145,8 @@ class RolloutResult:
         Deepest excursion past a URDF limit after the first time every joint was inside the
         shield's range [rad] (0 when none; ``inf`` when that never happened).
     peak_effort_ratio:
-        Largest ``|τ|/effort`` of the shield's torque.
+        Largest ``|τ|/effort`` of the shield's torque (behind a told filter, of the filter's
+        output the shield decided).
     peak_speed_ratio:
         Largest ``|v|/v_max`` over the limited joints (after the first 50 ms).
     finite:
@@ -160,7 +161,8 @@ class RolloutResult:
         against the last command that went through (0 without it).
     torque_step_ratio:
         With the rate-limited actuator, the largest change of the shield's torque between periods
-        (the first against the torque applied at the start) over :math:`R\,\Delta t` (0 without it).
+        (the first against the torque applied at the start; behind a told filter, of the filter's
+        output) over :math:`R\,\Delta t` (0 without it).
     """
 
     rollout: Rollout
@@ -190,7 +192,8 @@ def cached_shield(
 ) -> Shield:
     """The shield of a rollout, built once per robot, period, latency, kind and actuator: the
     told one is told the latency, the inertia error and, behind the rate-limited actuator, its
-    rate (:func:`~jointshield.bench.scenarios.torque_rate_for`); the default one nothing.
+    rate (:func:`~jointshield.bench.scenarios.torque_rate_for`) and its filter's ``cutoff``; the
+    default one nothing.
     """
     if kind == "default":
         return Shield(_robot(name), control_dt=control_dt)
@@ -433,7 +436,8 @@ def run_rollout(
 
     def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         tau = shielded(t, q, v)
-        outputs.append(tau)
+        # behind a told filter, the torque the shield decided is the filter's output
+        outputs.append(tau if shield.filter_cutoff is None else shield.last_torque)
         if ro.faults == "wide" and ro.disturbance > 0.0:  # on the command: clipped with it
             return tau + disturbance(t, q, v)
         return tau

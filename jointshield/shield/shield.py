@@ -205,8 +205,8 @@ class Shield:
         state the model predicts that many periods ahead under the torques already sent
         (:meth:`predict`), so a late torque does not overshoot the envelope. The history of
         sent torques lives in the controller :meth:`wrap` returns; a direct :meth:`torque`
-        call sees no prediction. Behind an interface that low-pass filters the torque, add the
-        periods it delays it by (:meth:`Actuator.lag <jointshield.Actuator.lag>`).
+        call sees no prediction. Behind an interface that low-pass filters the torque, tell the
+        shield the filter (``filter_cutoff``) rather than the delay it adds.
     torque_rate:
         The torque-rate limit of the robot's torque interface [N·m/s], a scalar or ``(nv,)``
         (``inf`` on a DoF without one; default none; ``robot.torque_rate`` has a profile's):
@@ -219,7 +219,21 @@ class Shield:
         configuration allows) and adds rows to the envelope wherever its stopping distance, at
         the jerk of the configuration the arm is in, nears the distance left, and velocity rows
         that leave room to ramp the acceleration down. A joint past its velocity limit brakes
-        with its own torque first. The recovery and the velocity governor stay within the rate.
+        with its own torque first. The recovery and the velocity governor stay within the rate,
+        and a recovering joint gathers its speed back with its own torque at no more than twice
+        its gather rate.
+    filter_cutoff:
+        The cut-off frequency [Hz] of a first-order low-pass filter the robot's torque interface
+        runs each command through before its rate limit (libfranka's ``lowpassFilter``, on at
+        100 Hz in ``franka::Robot::control``; :class:`~jointshield.Actuator` models it); needs a
+        ``torque_rate``. The shield then decides the torque that comes out of the filter, holds
+        the rate and the limits for it, and returns the command that the filter turns into it:
+        :math:`u = y_{k-1} + (y_k - y_{k-1})/\gamma`, with :math:`\gamma` the filter's gain per
+        period (:attr:`filter_gain`). Its history, ``applied`` and :attr:`last_torque` are the
+        filter's output (Franka's ``tau_J_d``). Where the nominal command, filtered, needs no
+        shielding, the nominal command goes out unchanged. The command itself may change faster
+        than the rate and lie up to :math:`(1/\gamma - 1)\,R\,\Delta t` beyond the effort
+        limits; the filter's output does neither. Default ``None``: no filter.
     gravity:
         ``"included"`` (default): nominal torques in and torques out include :math:`g(q)`.
         ``"robot"``: the robot's torque interface adds :math:`g(q)` itself (Franka, UR direct
@@ -438,7 +452,9 @@ class Shield:
         most ``torque_rate · control_dt`` per joint. That torque is ``applied`` when given (the
         robot's report; required on the first call and after :meth:`reset`), else the one
         this method returned last. With ``gravity="robot"``, ``tau_nominal``, ``applied`` and the
-        result exclude :math:`g(q)`.
+        result exclude :math:`g(q)`. With a ``filter_cutoff`` the result is the command that
+        the interface's filter turns into such a torque (``applied`` is the filter's output),
+        and ``tau_nominal`` itself wherever the filtered nominal needs no shielding.
         """
         qa, va, command, offset = self._inputs(q, v, tau_nominal)
         box = self._rate_box(offset, applied)
@@ -474,13 +490,15 @@ class Shield:
 
     def reset(self, applied: ArrayLike | None = None) -> None:
         """Forget the torque history, or set it to the torque ``applied`` now [N·m], ``(nv,)``
-        (without gravity when ``gravity="robot"``).
+        (without gravity when ``gravity="robot"``; behind a told filter, its output).
         """
         self._last = None if applied is None else vector(applied, self.robot.nv, "applied")
 
     @property
     def last_torque(self) -> Array | None:
-        """The torque the shield takes to be applied now (its history), or ``None``."""
+        """The torque the shield takes to be applied now (its history; behind a told filter,
+        the filter's output), or ``None``.
+        """
         return None if self._last is None else self._last.copy()
 
     def _inputs(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> tuple[Array, Array, Array, Array | None]:
