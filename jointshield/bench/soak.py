@@ -437,7 +437,8 @@ def run_rollout(
     def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         tau = shielded(t, q, v)
         # behind a told filter, the torque the shield decided is the filter's output
-        outputs.append(tau if shield.filter_cutoff is None else shield.last_torque)
+        decided = shield.last_torque if shield.filter_cutoff is not None else None
+        outputs.append(tau if decided is None else decided)
         if ro.faults == "wide" and ro.disturbance > 0.0:  # on the command: clipped with it
             return tau + disturbance(t, q, v)
         return tau
