@@ -238,6 +238,9 @@ def test_a_shield_told_the_filter_decides_the_torque_that_comes_out_of_it() -> N
     assert unchanged == 100 and moved > 50
     with pytest.raises(js.ConfigurationError, match="torque_rate"):
         js.Shield(r, filter_cutoff=100.0)
+    for bad in (0.0, -100.0, np.inf, np.nan, "100"):
+        with pytest.raises(js.ConfigurationError, match="filter_cutoff"):
+            js.Shield(r, torque_rate=PANDA_RATE, filter_cutoff=bad)
 
 
 def test_the_prediction_adds_gravity_where_the_robot_does() -> None:

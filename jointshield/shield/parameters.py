@@ -113,8 +113,8 @@ CONFIGURATION_JERK_SHARE = 0.0625
 UNREACHABLE_SHARE = 0.1
 #: How many times its gather rate a recovering joint's acceleration back may reach under a rate
 #: limit before it stops pushing its own torque further (the filter's ``own_first``): 1 left
-#: recoveries behind their plan (the torque ramps up first), 4 let a light xarm7 configuration
-#: run away.
+#: recoveries behind their plan (the torque ramps up first), 4 let xarm7 cross again from a
+#: light configuration.
 GATHER_HEADROOM = 2.0
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9

@@ -220,8 +220,8 @@ class Shield:
         the jerk of the configuration the arm is in, nears the distance left, and velocity rows
         that leave room to ramp the acceleration down. A joint past its velocity limit brakes
         with its own torque first. The recovery and the velocity governor stay within the rate,
-        and a recovering joint gathers its speed back with its own torque at no more than twice
-        its gather rate.
+        and a recovering joint pushes its own torque no further than where its acceleration
+        back is twice its gather rate.
     filter_cutoff:
         The cut-off frequency [Hz] of a first-order low-pass filter the robot's torque interface
         runs each command through before its rate limit (libfranka's ``lowpassFilter``, on at
@@ -318,8 +318,11 @@ class Shield:
             raise ConfigurationError(
                 "filter_cutoff models the low-pass filter of a rate-limited torque interface; give torque_rate too"
             )
+        fc = None if filter_cutoff is None else real_number(filter_cutoff, "filter_cutoff")
+        if fc is not None and not (np.isfinite(fc) and fc > 0.0):
+            raise ConfigurationError(f"filter_cutoff must be a positive frequency [Hz] or None; got {filter_cutoff!r}")
         #: The cut-off [Hz] of the interface's low-pass filter the shield is told of, or ``None``.
-        self.filter_cutoff = None if filter_cutoff is None else real_number(filter_cutoff, "filter_cutoff")
+        self.filter_cutoff = fc
         #: The filter's gain per period (1 without one): it passes on ``y + filter_gain (u − y)``
         #: for a command ``u``, ``y`` the torque it passed on before.
         self.filter_gain = low_pass_gain(self.filter_cutoff, dt)
