@@ -227,6 +227,21 @@ def test_a_rate_limited_rollout_replays_and_the_told_shield_keeps_to_the_rate(cu
     assert untold.rate_excess_steps > 0 and untold.torque_step_ratio > 1.0
 
 
+def test_behind_a_delay_and_the_filter_the_soak_counts_each_period_the_first_command_is_in_flight() -> None:
+    # with a period of delay the shield's history after its first call is the filter's output a
+    # period on: counted against the torque at the start as one step, it looked 1.6 R·dt
+    seed = next(
+        s
+        for s in range(500)
+        if (ro := soak.draw_rollout("panda", s, rate_limited=1.0)).delay == 1
+        and ro.cutoff is not None
+        and ro.controller == "bangbang"
+    )
+    res = soak.run_rollout("panda", seed, rate_limited=1.0)
+    assert res.rate_excess_steps == 0
+    assert 0.5 < res.torque_step_ratio <= 1.0 + 1e-9
+
+
 def test_soak_command_line_replays_a_rate_limited_rollout(capsys) -> None:
     seed = _rated_seed("gravity", None)
     assert soak.main(["--robots", "panda", "--replay", str(seed), "--rate-limited", "1"]) == 0

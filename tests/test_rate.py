@@ -647,3 +647,35 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
     result = soak.run_rollout(name, seed, rate_limited=1.0)
     assert result.rollout.rate_limited
     assert result.violation_depth == 0.0 and result.finite and result.rate_excess_steps == 0
+
+
+#: Rollouts of the rate-limited soak (seeds 100000–109999, ``--rate-limited 1``) that cross on
+#: this version (docs/hardening.md section 8).
+STILL_CROSSING = [
+    ("panda", 104227),
+    ("panda", 106143),
+    ("panda", 109440),
+    ("xarm7", 101184),
+    ("xarm7", 102621),
+    ("xarm7", 103096),
+    ("xarm7", 103392),
+    ("xarm7", 103467),
+    ("xarm7", 104133),
+    ("xarm7", 104995),
+    ("xarm7", 107431),
+    ("xarm7", 109747),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "seed"), STILL_CROSSING)
+def test_the_soak_rollouts_documented_to_cross_still_cross_within_the_rate(name: str, seed: int) -> None:
+    """The rate-limited soak's crossings on this version, replayed: each stays finite and within
+    the rate, and still crosses; one that holds after a change fails here, to be moved to the
+    rollouts that hold (and out of the docs' list).
+    """
+    from jointshield.bench import soak
+
+    result = soak.run_rollout(name, seed, rate_limited=1.0)
+    assert result.finite and result.rate_excess_steps == 0 and result.torque_step_ratio <= 1.0 + 1e-9
+    assert result.violation_depth > 0.0, f"{name} {seed} holds now: move it to the rollouts that hold"

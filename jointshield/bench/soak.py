@@ -162,7 +162,8 @@ class RolloutResult:
     torque_step_ratio:
         With the rate-limited actuator, the largest change of the shield's torque between periods
         (the first against the torque applied at the start; behind a told filter, of the filter's
-        output) over :math:`R\,\Delta t` (0 without it).
+        output, period by period while the first command is in flight) over :math:`R\,\Delta t`
+        (0 without it).
     """
 
     rollout: Rollout
@@ -435,9 +436,12 @@ def run_rollout(
         return d
 
     def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        first = not outputs
         tau = shielded(t, q, v)
         # behind a told filter, the torque the shield decided is the filter's output
         decided = shield.last_torque if shield.filter_cutoff is not None else None
+        if decided is not None and first and held is not None:
+            outputs.extend(_in_flight(held, tau, shield.filter_gain, shield.latency))
         outputs.append(tau if decided is None else decided)
         if ro.faults == "wide" and ro.disturbance > 0.0:  # on the command: clipped with it
             return tau + disturbance(t, q, v)
@@ -477,6 +481,18 @@ def _actuator(r: Robot, ro: Rollout, q0: np.ndarray) -> tuple[Actuator | None, n
     if not ro.rate_limited:
         return None, None
     return Actuator(torque_rate=torque_rate_for(r), cutoff=ro.cutoff), gravity(r, q0)
+
+
+def _in_flight(held: np.ndarray, command: np.ndarray, gain: float, periods: int) -> list[np.ndarray]:
+    """The filter's outputs [N·m] over the first ``periods`` periods, from ``held``, while the
+    first ``command`` is in flight: with a latency the shield's first torque after its first call
+    is the one ``periods`` periods on, and each period between is a step of its own.
+    """
+    out, y = [], held
+    for _ in range(periods):
+        y = y + gain * (command - y)
+        out.append(y)
+    return out
 
 
 def _step_ratio(taus: np.ndarray, held: np.ndarray | None, actuator: Actuator | None, dt: float) -> float:
