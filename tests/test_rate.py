@@ -520,27 +520,32 @@ def test_each_joint_first_does_what_it_can_for_its_own_rows() -> None:
     assert fixed_seen > 10 and free_seen > 10 and overspeed_fixed > 3 and crossed_fixed > 3
 
 
-def test_a_recovering_joint_pushes_until_its_acceleration_back_is_twice_its_gather_rate() -> None:
+def test_a_recovering_joint_pushes_until_its_acceleration_back_is_what_it_can_take_back() -> None:
     """:func:`own_first` with a :class:`Recovery`: a recovering joint whose row its torque cannot
     meet this step is fixed, within the box, at the torque whose acceleration back (the other
-    torques as applied now, by Pinocchio's ABA) is ``GATHER_HEADROOM`` times its gather rate;
-    rows of joints that are not recovering still go to the bound of the box.
+    torques as applied now, by Pinocchio's ABA) is ``GATHER_HEADROOM`` times its gather rate once
+    it moves back; still moving out, the larger acceleration whose torque, ramped down at
+    ``JERK_SHARE`` of its rate-limited jerk (its own response to a unit torque, by ABA), leaves it
+    at its velocity limit back. Rows of joints that are not recovering still go to the bound of
+    the box.
     """
     from jointshield.shield.envelope import Rows
     from jointshield.shield.filter import Recovery, own_first
-    from jointshield.shield.parameters import GATHER_HEADROOM
+    from jointshield.shield.parameters import GATHER_HEADROOM, JERK_SHARE
 
     r = robot("panda")
     data = r.model.createData()
     rng = np.random.default_rng(11)
     dt = 1e-3
-    capped = edge = 0
-    for _ in range(40):
+    capped = {True: 0, False: 0}
+    edge = 0
+    for _ in range(60):
         q = r.random_configuration(rng)
         v = rng.uniform(-0.5, 0.5, r.nv) * r.velocity_limit
         held = rng.uniform(-0.5, 0.5, r.nv) * r.effort_limit
         tau = held + rng.uniform(-1.0, 1.0, r.nv)
         lower, upper = held - 5.0, held + 5.0  # a wide box, so the cap lands inside it
+        rate = rng.uniform(20.0, 200.0, r.nv)
         a = np.array(pin.aba(r.model, data, q, v, tau))
         a_held = np.array(pin.aba(r.model, data, q, v, held))
         vn = v + a * dt
@@ -551,7 +556,8 @@ def test_a_recovering_joint_pushes_until_its_acceleration_back_is_twice_its_gath
         rows = Rows(dof, lo, hi, np.full(r.nv, 1e6), r.velocity_limit, r.nv, recovering)
         gather = rng.uniform(2.0, 20.0, r.nv)
         minv = np.linalg.inv(pin.crba(r.model, data, q))
-        first = own_first(rows, vn, minv, tau, lower, upper, dt, Recovery(gather, held, a_held))
+        recovery = Recovery(gather, held, a_held, v, r.velocity_limit, rate)
+        first = own_first(rows, vn, minv, tau, lower, upper, dt, recovery)
         assert first.fixed.all()
         for i in dof:
             if not recovering[i]:
@@ -561,10 +567,17 @@ def test_a_recovering_joint_pushes_until_its_acceleration_back_is_twice_its_gath
             if lower[i] < first.tau[i] < upper[i]:
                 moved = held.copy()
                 moved[i] = first.tau[i]
-                back = float(pin.aba(r.model, data, q, v, moved)[i])
-                assert back == pytest.approx(GATHER_HEADROOM * gather[i] * (1.0 if up[i] else -1.0), abs=1e-6)
-                capped += 1
-    assert capped > 20 and edge > 20
+                a_i = float(pin.aba(r.model, data, q, v, moved)[i])
+                back, speed_back = (a_i, v[i]) if up[i] else (-a_i, -v[i])
+                want = GATHER_HEADROOM * gather[i]
+                if speed_back <= 0.0:  # still moving out
+                    moved[i] += 1.0
+                    unit = float(pin.aba(r.model, data, q, v, moved)[i]) - a_i  # (M⁻¹)ᵢᵢ
+                    jerk = JERK_SHARE * rate[i] * unit
+                    want = max(want, float(np.sqrt(2.0 * jerk * (r.velocity_limit[i] - speed_back))))
+                assert back == pytest.approx(want, abs=1e-6)
+                capped[speed_back > 0.0] += 1
+    assert capped[True] > 20 and capped[False] > 20 and edge > 20
 
 
 @pytest.mark.parametrize(("cutoff", "dt"), [(100.0, 1e-3), (100.0, 4e-3), (30.0, 1e-3), (None, 1e-3)])
@@ -631,6 +644,11 @@ def test_told_the_filter_panda_keeps_its_speeds() -> None:
         ("panda", 106280),
         ("xarm7", 102771),
         ("xarm7", 100091),
+        ("xarm7", 101184),
+        ("xarm7", 102621),
+        ("xarm7", 103467),
+        ("panda", 104227),
+        ("panda", 109440),
     ],
 )
 def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
@@ -640,7 +658,9 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
     configuration rather than of the heaviest one, (ur5, seeds 102631 and 103377) a joint past
     its velocity limit braked with its own torque first, (panda at 250 Hz behind the filter,
     106280, and xarm7, 102771) a velocity row whose bounds cross braked its joint and the
-    shield was told the filter, and (xarm7, 100091) a recovering joint's push was capped.
+    shield was told the filter, (xarm7, 100091) a recovering joint's push was capped, and (xarm7
+    101184, 102621 and 103467, panda 104227 and 109440) the cap let a joint still moving out
+    push as far as it can take back.
     """
     from jointshield.bench import soak
 
@@ -652,14 +672,9 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
 #: Rollouts of the rate-limited soak (seeds 100000–109999, ``--rate-limited 1``) that cross on
 #: this version (docs/hardening.md section 8).
 STILL_CROSSING = [
-    ("panda", 104227),
     ("panda", 106143),
-    ("panda", 109440),
-    ("xarm7", 101184),
-    ("xarm7", 102621),
     ("xarm7", 103096),
     ("xarm7", 103392),
-    ("xarm7", 103467),
     ("xarm7", 104133),
     ("xarm7", 104995),
     ("xarm7", 107431),

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .envelope import Rows
-from .parameters import GATHER_HEADROOM, UNREACHABLE_SHARE
+from .parameters import GATHER_HEADROOM, JERK_SHARE, UNREACHABLE_SHARE
 
 Array = NDArray[np.float64]
 
@@ -69,6 +69,25 @@ class Recovery(NamedTuple):
     held: Array
     #: The model's acceleration under :attr:`held` [rad/s²].
     a_held: Array
+    #: The joint velocities now [rad/s].
+    v: Array
+    #: The velocity limits [rad/s].
+    speed: Array
+    #: The torque rates [N·m/s] (``inf`` where none).
+    rate: Array
+
+
+def _turning(recovery: Recovery, dof: NDArray[np.intp], m: Array, down: NDArray[np.bool_], v: Array) -> Array:
+    r"""The acceleration back [rad/s²] a recovering joint still moving out may reach, per row:
+    at least ``GATHER_HEADROOM`` times its gather rate, and up to the :math:`a` whose torque,
+    ramped back down at ``JERK_SHARE`` of its rate-limited jerk :math:`J = R_i (M^{-1})_{ii}`,
+    leaves it no faster back than its velocity limit: :math:`v_b + a^2/(2J) \le v_{max}`, with
+    :math:`v_b < 0` its speed back now.
+    """
+    room = np.maximum(recovery.speed[dof] - np.where(down, -v, v), 0.0)
+    jerk = JERK_SHARE * recovery.rate[dof] * m
+    reach = np.sqrt(2.0 * np.where(room > 0.0, jerk * room, 0.0))
+    return np.maximum(GATHER_HEADROOM * recovery.gather[dof], reach)
 
 
 class OwnFirst(NamedTuple):
@@ -107,10 +126,12 @@ def own_first(
 
     With ``recovery``, a recovering joint (a row in :attr:`Rows.recovering`) pushes no further
     than the torque at which, the other torques as applied now, its acceleration back is
-    ``GATHER_HEADROOM`` times its gather rate (within the box): behind a narrow box, a joint
-    pushed to the bound of the box until its speed meets the row has gathered an acceleration
-    its torque then takes as long to ramp down, and in a light configuration (a small
-    :math:`M_{ii}`) it overshoots by many times its velocity limit.
+    ``GATHER_HEADROOM`` times its gather rate (within the box) once it moves back, and while it
+    still moves out the larger acceleration it can take back in time (:func:`_turning`): behind
+    a narrow box, a joint pushed to the bound of the box until its speed meets the row has
+    gathered an acceleration its torque then takes as long to ramp down, and in a light
+    configuration (a small :math:`M_{ii}`) it overshoots by many times its velocity limit; held
+    to the gather rate while it still moves out, a heavy joint is slow to turn and goes far out.
     """
     dof = rows.dof
     m = np.diag(minv)[dof]
@@ -125,9 +146,12 @@ def own_first(
     down, up = down & ~(both & (vn < 0.0)), up & ~(both & (vn >= 0.0))
     push = np.where(down, lower[dof], upper[dof])
     if recovery is not None and rows.recovering is not None:
+        vd = recovery.v[dof]
+        back = (down & (vd < 0.0)) | (up & (vd > 0.0))
         capped = rows.recovering & (down | up)
         if capped.any():
-            want = GATHER_HEADROOM * np.where(down, -recovery.gather[dof], recovery.gather[dof])
+            want = np.where(back, GATHER_HEADROOM * recovery.gather[dof], _turning(recovery, dof, m, down, vd))
+            want = np.where(down, -want, want)
             cap = recovery.held[dof] + (want - recovery.a_held[dof]) / m
             push = np.where(capped, np.clip(cap, lower[dof], upper[dof]), push)
     target, fixed = tau.copy(), np.zeros(tau.size, dtype=bool)

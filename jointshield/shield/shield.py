@@ -219,9 +219,10 @@ class Shield:
         configuration allows) and adds rows to the envelope wherever its stopping distance, at
         the jerk of the configuration the arm is in, nears the distance left, and velocity rows
         that leave room to ramp the acceleration down. A joint past its velocity limit brakes
-        with its own torque first. The recovery and the velocity governor stay within the rate,
-        and a recovering joint pushes its own torque no further than where its acceleration
-        back is twice its gather rate.
+        with its own torque first. The recovery and the velocity governor stay within the rate.
+        A recovering joint pushes its own torque no further than where its acceleration back
+        is twice its gather rate once it moves back; while it still moves out, no further than
+        where its torque, ramped back down, leaves it no faster back than its velocity limit.
     filter_cutoff:
         The cut-off frequency [Hz] of a first-order low-pass filter the robot's torque interface
         runs each command through before its rate limit (libfranka's ``lowpassFilter``, on at
@@ -639,7 +640,7 @@ class Shield:
         vn = v[rows.dof] + a[rows.dof] * self.control_dt
         if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
             minv = self.dynamics.inverse_mass(q, dense) if minv is None else minv
-            recovery = None if box is None else self._recovery(ql, tau_out, a, minv, box, gather)
+            recovery = None if box is None else self._recovery(ql, v, tau_out, a, minv, box, gather)
             tau_out, a, _ = filter_torque(
                 v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, box is not None, recovery
             )
@@ -649,13 +650,17 @@ class Shield:
             np.minimum(np.maximum(tau_out, self._neg_effort, out=tau_out), self._effort, out=tau_out)
         return tau_out, a
 
-    def _recovery(self, ql: Array, tau: Array, a: Array, minv: Array, box: RateBox, gather: GatherRate) -> Recovery:
+    def _recovery(
+        self, ql: Array, v: Array, tau: Array, a: Array, minv: Array, box: RateBox, gather: GatherRate
+    ) -> Recovery:
         """What caps a recovering joint's push in the filter: the gather rate per DoF, the torque
-        applied now and the model's acceleration under it (``a`` is the one under ``tau``).
+        applied now and the model's acceleration under it (``a`` is the one under ``tau``), the
+        velocities ``v``, the velocity limits and the rates.
         """
         rate = np.full(self.robot.nv, np.inf)
         rate[self._iv] = gather(ql > self.envelope.center)
-        return Recovery(rate, box.held, a + minv @ (box.held - tau))
+        p, a_held = self.parameters, a + minv @ (box.held - tau)
+        return Recovery(rate, box.held, a_held, v, p.speed_limit, p.torque_rate)
 
     def _check_outside(self, ql: Array, sig: Array) -> None:
         """With ``outside="raise"``: :class:`OutsideLimitsError` for joints past their URDF limit."""
