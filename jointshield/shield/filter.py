@@ -78,16 +78,15 @@ class Recovery(NamedTuple):
 
 
 def _turning(recovery: Recovery, dof: NDArray[np.intp], m: Array, down: NDArray[np.bool_], v: Array) -> Array:
-    r"""The acceleration back [rad/s²] a recovering joint still moving out may reach, per row:
-    at least ``GATHER_HEADROOM`` times its gather rate, and up to the :math:`a` whose torque,
-    ramped back down at ``JERK_SHARE`` of its rate-limited jerk :math:`J = R_i (M^{-1})_{ii}`,
-    leaves it no faster back than its velocity limit: :math:`v_b + a^2/(2J) \le v_{max}`, with
-    :math:`v_b < 0` its speed back now.
+    r"""The acceleration back [rad/s²] a recovering joint still moving out can take back in
+    time, per row: the :math:`a` whose torque, ramped back down at ``JERK_SHARE`` of its
+    rate-limited jerk :math:`J = R_i (M^{-1})_{ii}`, leaves it no faster back than its velocity
+    limit, :math:`v_b + a^2/(2J) \le v_{max}`, with :math:`v_b \le 0` its speed back now
+    (``down``: back is toward the lower limit; ``m`` is :math:`(M^{-1})_{ii}` per row).
     """
     room = np.maximum(recovery.speed[dof] - np.where(down, -v, v), 0.0)
     jerk = JERK_SHARE * recovery.rate[dof] * m
-    reach = np.sqrt(2.0 * np.where(room > 0.0, jerk * room, 0.0))
-    return np.maximum(GATHER_HEADROOM * recovery.gather[dof], reach)
+    return np.sqrt(2.0 * np.where(room > 0.0, jerk * room, 0.0))
 
 
 class OwnFirst(NamedTuple):
@@ -150,7 +149,8 @@ def own_first(
         back = (down & (vd < 0.0)) | (up & (vd > 0.0))
         capped = rows.recovering & (down | up)
         if capped.any():
-            want = np.where(back, GATHER_HEADROOM * recovery.gather[dof], _turning(recovery, dof, m, down, vd))
+            gathered = GATHER_HEADROOM * recovery.gather[dof]
+            want = np.where(back, gathered, np.maximum(gathered, _turning(recovery, dof, m, down, vd)))
             want = np.where(down, -want, want)
             cap = recovery.held[dof] + (want - recovery.a_held[dof]) / m
             push = np.where(capped, np.clip(cap, lower[dof], upper[dof]), push)
