@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 import jointshield as js
 from jointshield.inertia import scale_inertias
 from jointshield.shield.braking import braking_speed_bound, governed_speed_bound, stopping_distance
+from jointshield.shield.lookahead import Lookahead, LookaheadRows
 
 PANDA_RATE = 1000.0
 
@@ -580,6 +581,188 @@ def test_a_recovering_joint_pushes_until_its_acceleration_back_is_what_it_can_ta
     assert capped[True] > 20 and capped[False] > 20 and edge > 20
 
 
+def integrated_ramp(
+    v: np.ndarray, a1: np.ndarray, a2: np.ndarray, dt: float, horizon: float, points: int = 200_001
+) -> tuple[np.ndarray, np.ndarray]:
+    """Displacement and speed at ``horizon`` for an acceleration ``a1`` over the first ``dt`` and
+    then linear in time to ``a2``, by the trapezoidal rule on a grid of ``points``.
+    """
+    t = np.linspace(0.0, horizon, points)
+    w = np.clip((t - dt) / (horizon - dt), 0.0, 1.0)[:, None]
+    acc = a1 + w * (a2 - a1)
+    h = t[1] - t[0]
+    speed = v + np.concatenate([np.zeros((1, v.size)), np.cumsum(0.5 * h * (acc[1:] + acc[:-1]), axis=0)])
+    x = np.sum(0.5 * h * (speed[1:] + speed[:-1]), axis=0)
+    return x, speed[-1]
+
+
+def test_the_lookahead_ramp_against_a_fine_integration() -> None:
+    """:func:`ramp_weights`: the displacement and speed at the horizon under the period's
+    acceleration and then the ramp, against a fine trapezoidal integration of that profile.
+    """
+    from jointshield.shield.lookahead import ramp_weights
+
+    rng = np.random.default_rng(21)
+    for dt in (1e-3, 4e-3):
+        horizon = float(rng.uniform(0.05, 0.5))
+        v, a1, a2 = rng.uniform(-2.0, 2.0, 5), rng.uniform(-50.0, 50.0, 5), rng.uniform(-50.0, 50.0, 5)
+        c1, c2, e1, e2 = ramp_weights(dt, horizon)
+        x, speed = integrated_ramp(v, a1, a2, dt, horizon)
+        np.testing.assert_allclose(v * horizon + c1 * a1 + c2 * a2, x, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(v + e1 * a1 + e2 * a2, speed, rtol=1e-8, atol=1e-10)
+
+
+def lookahead_at(
+    name: str, rng: np.random.Generator, inertia_error: float
+) -> tuple[js.Robot, Lookahead, tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
+    """A lookahead of a rate-limited shield at a random state near the limits: the robot, the
+    :class:`Lookahead`, ``(q, v)``, the candidate torque and its acceleration, and :math:`M^{-1}`.
+    """
+    r = robot(name)
+    data = r.model.createData()
+    shield = js.Shield(r, torque_rate=PANDA_RATE, inertia_error=inertia_error)
+    lim = np.flatnonzero(r.limited)
+    q = r.random_configuration(rng)
+    side = rng.random(lim.size) < 0.5
+    q[lim] = np.where(side, r.upper[lim], r.lower[lim]) + np.where(side, -1.0, 1.0) * rng.uniform(0.02, 0.3, lim.size)
+    v = rng.uniform(-1.0, 1.0, r.nv) * r.velocity_limit
+    tau = rng.uniform(-0.5, 0.5, r.nv) * r.effort_limit
+    a0 = np.array(pin.aba(r.model, data, q, v, tau))
+    free = np.array(pin.aba(r.model, data, q, v, np.zeros(r.nv))) if inertia_error else None
+    minv = np.linalg.inv(pin.crba(r.model, data, q))
+    p = shield.parameters
+    center = 0.5 * (p.held_lower[lim] + p.held_upper[lim])
+    la = Lookahead(
+        lim,
+        np.where(q[lim] > center, 1.0, -1.0),
+        0.5 * (p.held_upper[lim] - p.held_lower[lim]) - np.abs(q[lim] - center),
+        p.brake_acceleration[lim],
+        np.full(lim.size, 300.0),
+        rng.random(lim.size) < 0.8,
+        p.reference_speed[lim],
+        free,
+        inertia_error,
+        np.full(r.nv, PANDA_RATE),
+        -np.array(r.effort_limit),
+        np.array(r.effort_limit),
+        0.174,
+    )
+    return r, la, (q, v), tau, a0, minv
+
+
+def with_distance(la: Lookahead, distance: np.ndarray) -> Lookahead:
+    """``la`` with the distances to the held limits ``distance``."""
+    return Lookahead(
+        la.limited, la.sign, distance, la.deceleration, la.jerk, la.active, la.unit, la.free,
+        la.inertia_error, la.rate, la.lower, la.upper, la.horizon,
+    )  # fmt: skip
+
+
+def predicted_stop(
+    la: Lookahead,
+    v: np.ndarray,
+    a0: np.ndarray,
+    minv: np.ndarray,
+    scale: np.ndarray,
+    dt: float,
+    z1: np.ndarray,
+    z2: np.ndarray,
+    row: int,
+    rows: LookaheadRows,
+) -> float:
+    """The quantity a lookahead row bounds, for the torque changes ``z1`` (this period, on
+    every DoF) and ``z2`` (the ramp's end) per effort limit, by the fine integration: the
+    displacement toward the limit plus the rate-limited brake's stopping distance.
+    """
+    i, h = int(rows.dof[row]), float(rows.plant[row])
+    af = np.zeros(v.size) if la.free is None else la.free
+    a1 = af + (a0 + minv @ (scale * z1) - af) / h
+    a2 = af + (a0 + minv @ (scale * z2) - af) / h
+    x, speed = integrated_ramp(v[[i]], a1[[i]], a2[[i]], dt, la.horizon, 20_001)
+    k = int(np.flatnonzero(la.limited == i)[0])
+    sg = la.sign[k]
+    s = stopping_distance(np.array(sg * speed[0]), np.array(sg * a2[i]), la.deceleration[k], la.jerk[k])[0]
+    return float(sg * x[0] + s)
+
+
+@pytest.mark.parametrize("inertia_error", [0.0, 0.2])
+def test_the_lookahead_rows_are_the_predicted_stop_linearised(inertia_error: float) -> None:
+    """Each row of :func:`lookahead_rows` at random states near panda's limits: its bound is the
+    distance left to the held limit less the displacement at the horizon and the rate-limited
+    brake's stopping distance from there, at the candidate, and its coefficients are their
+    gradient in both torques, both against the fine integration of the ramp with Pinocchio's
+    :math:`M^{-1}` and finite differences; on both plants within the inertia error.
+    """
+    from jointshield.shield.lookahead import lookahead_rows
+
+    rng = np.random.default_rng(23)
+    dt, checked, e = 1e-3, 0, 1e-4
+    for _ in range(12):
+        r, la, (q, v), tau, a0, minv = lookahead_at("panda", rng, inertia_error)
+        scale = np.array(r.effort_limit)
+        free = np.flatnonzero(rng.random(r.nv) < 0.7)
+        rows = lookahead_rows(la, v, a0, minv, free, scale, dt)
+        if rows is None:
+            continue
+        zero = np.zeros(r.nv)
+        for k in range(rows.bound.size):
+            room = la.distance[la.limited == rows.dof[k]][0]
+            at = predicted_stop(la, v, a0, minv, scale, dt, zero, zero, k, rows)
+            assert rows.bound[k] == pytest.approx(room - at, rel=1e-6, abs=1e-7)
+            for j in range(r.nv):
+                dz = zero.copy()
+                dz[j] = e
+                up = predicted_stop(la, v, a0, minv, scale, dt, zero, dz, k, rows)
+                down = predicted_stop(la, v, a0, minv, scale, dt, zero, -dz, k, rows)
+                assert rows.A[k, free.size + j] == pytest.approx((up - down) / (2 * e), rel=1e-3, abs=1e-5)
+                if j in free:  # this period's torque moves the ramp's start and, held, its end
+                    up = predicted_stop(la, v, a0, minv, scale, dt, dz, dz, k, rows)
+                    down = predicted_stop(la, v, a0, minv, scale, dt, -dz, -dz, k, rows)
+                    both = rows.A[k, int(np.flatnonzero(free == j)[0])] + rows.A[k, free.size + j]
+                    assert both == pytest.approx((up - down) / (2 * e), rel=1e-3, abs=1e-5)
+            checked += 1
+    assert checked > 20
+
+
+def test_slack_lookahead_rows_leave_the_filter_as_it_was() -> None:
+    """Where the filter's torque without the lookahead keeps every lookahead row with room to
+    spare, with the ramp held at the candidate, the filter finds the same torque with the
+    lookahead: the ramp's end settles on the candidate and this period's torque meets the same
+    next-step rows.
+    """
+    from jointshield.shield.envelope import Rows
+    from jointshield.shield.filter import filter_torque
+    from jointshield.shield.lookahead import lookahead_rows
+
+    rng = np.random.default_rng(29)
+    dt, compared = 1e-3, 0
+    for _ in range(40):
+        r, la, (q, v), tau, a0, minv = lookahead_at("panda", rng, 0.0)
+        scale = np.array(r.effort_limit)
+        dof = np.arange(r.nv)
+        reach = lookahead_rows(with_distance(la, np.full(la.limited.size, 1e-9)), v, a0, minv, dof, scale, dt)
+        if reach is None:  # no joint moves toward its limit
+            continue
+        room = np.full(la.limited.size, 1e3)  # 1.5 × the candidate's stop where a joint moves toward
+        for k, i in enumerate(reach.dof):
+            room[la.limited == i] = 1.5 * (1e-9 - reach.bound[k])
+        far = with_distance(la, room)
+        lower, upper = tau - 0.01, tau + 0.01
+        vn = v + a0 * dt
+        rows = Rows(dof, vn - 3e-5, vn - 1e-5, np.full(r.nv, 1e6), np.array(r.velocity_limit), 0)
+        extra = lookahead_rows(far, v, a0, minv, dof, scale, dt)
+        assert extra is not None
+        plain = filter_torque(v, tau, a0, rows, minv, scale, lower, upper, dt)
+        z = (plain.tau - tau) / scale
+        if not np.all(extra.A[:, : r.nv] @ z < extra.bound):  # a lookahead row would bind
+            continue
+        ahead = filter_torque(v, tau, a0, rows, minv, scale, lower, upper, dt, lookahead=far)
+        np.testing.assert_allclose(ahead.tau, plain.tau, atol=1e-7 * scale.max())
+        assert np.abs(plain.tau - tau).max() > 0.001  # the next-step rows moved the torque
+        compared += 1
+    assert compared > 20
+
+
 @pytest.mark.parametrize(("cutoff", "dt"), [(100.0, 1e-3), (100.0, 4e-3), (30.0, 1e-3), (None, 1e-3)])
 def test_the_filter_lag_is_its_step_response_delay_rounded_up(cutoff: float | None, dt: float) -> None:
     """:meth:`Actuator.lag` against the mean delay of the filter's step response, summed."""
@@ -606,8 +789,8 @@ def scenario_run(name: str, scenario: str, cutoff: float | None = None, **shield
 @pytest.mark.parametrize("scenario", ["mass0.8", "mass1.2"])
 def test_a_told_inertia_error_holds_xarm7_where_the_untold_shield_fails(scenario: str) -> None:
     """On plants 20 % lighter and heavier than the model, the shield told the error holds every
-    limit where the untold one crosses or overshoots, within 1.1 × v_max (1.075 × on the
-    heavier plant: the braking rows count on the configuration's jerk).
+    limit where the untold one crosses or overshoots, within 1.1 × v_max (1.09 × on the heavier
+    plant: the braking rows count on the configuration's jerk, and the filter looks ahead).
     """
     untold, untold_speed = scenario_run("xarm7", scenario)
     told, speed = scenario_run("xarm7", scenario, inertia_error=0.2)
@@ -649,6 +832,8 @@ def test_told_the_filter_panda_keeps_its_speeds() -> None:
         ("xarm7", 103467),
         ("panda", 104227),
         ("panda", 109440),
+        ("panda", 106143),
+        ("xarm7", 107431),
     ],
 )
 def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
@@ -658,9 +843,10 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
     configuration rather than of the heaviest one, (ur5, seeds 102631 and 103377) a joint past
     its velocity limit braked with its own torque first, (panda at 250 Hz behind the filter,
     106280, and xarm7, 102771) a velocity row whose bounds cross braked its joint and the
-    shield was told the filter, (xarm7, 100091) a recovering joint's push was capped, and (xarm7
+    shield was told the filter, (xarm7, 100091) a recovering joint's push was capped, (xarm7
     101184, 102621 and 103467, panda 104227 and 109440) the cap let a joint still moving out
-    push as far as it can take back.
+    push as far as it can take back, and (panda 106143, xarm7 107431) the filter looked a
+    reversal time ahead.
     """
     from jointshield.bench import soak
 
@@ -672,12 +858,10 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
 #: Rollouts of the rate-limited soak (seeds 100000–109999, ``--rate-limited 1``) that cross on
 #: this version (docs/hardening.md section 8).
 STILL_CROSSING = [
-    ("panda", 106143),
     ("xarm7", 103096),
     ("xarm7", 103392),
     ("xarm7", 104133),
     ("xarm7", 104995),
-    ("xarm7", 107431),
     ("xarm7", 109747),
 ]
 

@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .envelope import Rows
-from .parameters import GATHER_HEADROOM, JERK_SHARE, UNREACHABLE_SHARE
+from .lookahead import Lookahead, lookahead_rows
+from .parameters import GATHER_HEADROOM, JERK_SHARE, POSITION_WEIGHT, RAMP_END_WEIGHT, UNREACHABLE_SHARE
 
 Array = NDArray[np.float64]
 
@@ -175,6 +176,7 @@ def filter_torque(
     control_dt: float,
     own: bool = False,
     recovery: Recovery | None = None,
+    lookahead: Lookahead | None = None,
 ) -> Filtered:
     r"""The torque nearest to ``tau`` within the box ``[lower, upper]`` [N·m] (the effort limits,
     and a rate limit's reach from the last torque) whose next-step speeds
@@ -182,7 +184,9 @@ def filter_torque(
     and changes by :math:`M^{-1}\Delta\tau`. Torques are measured in units of ``scale`` (the
     effort limits, 1 where a DoF has none). With ``own``, each joint first does what it can for
     its own rows (:func:`own_first`, with ``recovery``) and the rest is solved over the other
-    torques.
+    torques. With a ``lookahead`` whose rows apply, the problem also decides the torque the ramp
+    after this period heads for, and keeps the state at its horizon within the rows of
+    :func:`~jointshield.shield.lookahead.lookahead_rows` (:func:`_ramped`).
     """
     r = rows.dof.size
     dof, unit = rows.dof, rows.unit
@@ -202,13 +206,67 @@ def filter_torque(
     H[n:] = rows.weight
     bu = np.concatenate([(upper - tau0)[free] / sc, (rows.hi - vn) / unit])
     bl = np.concatenate([(lower - tau0)[free] / sc, (rows.lo - vn) / unit])
-    x, _, flag, _ = daqp.solve(
-        np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
-    )
     solver: Literal["daqp", "bvls"] = "daqp"
-    if flag != 1 or not np.all(np.isfinite(x)):
-        x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
-        solver = "bvls"
+    x = None if lookahead is None else _ramped(lookahead, v, a0, tau0, minv, scale, free, control_dt, A, H, bu, bl)
+    if x is None:
+        x, _, flag, _ = daqp.solve(
+            np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
+        )
+        if flag != 1 or not np.all(np.isfinite(x)):
+            x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
+            solver = "bvls"
     dtau = np.zeros(v.size)
     dtau[free] = sc * np.asarray(x[:n], dtype=float)
     return Filtered(tau0 + dtau, a0 + minv @ dtau, solver)
+
+
+def _ramped(
+    la: Lookahead,
+    v: Array,
+    a0: Array,
+    tau0: Array,
+    minv: Array,
+    scale: Array,
+    free: NDArray[np.intp],
+    control_dt: float,
+    A: Array,
+    H: Array,
+    bu: Array,
+    bl: Array,
+) -> Array | None:
+    r"""The filter's problem (``A``, ``H``, ``bu``, ``bl`` over this period's free torques and one
+    slack per row) with the lookahead: the torque :math:`\tau_2` the ramp heads for, per effort
+    limit within the effort limits and :math:`R\,(T - \Delta t)` of this period's torque, at
+    ``RAMP_END_WEIGHT`` of the cost of this period's change, and the rows at the horizon with
+    their slacks at ``POSITION_WEIGHT``. Returns the solution, or ``None`` where no row applies or
+    DAQP stops short (the filter then solves its problem without the lookahead).
+    """
+    extra = lookahead_rows(la, v, a0, minv, free, scale, control_dt)
+    if extra is None:
+        return None
+    nv, n, (r, width) = v.size, free.size, A.shape
+    r2 = extra.bound.size
+    z = n + nv  # this period's free torques, then the ramp's end
+    big = np.zeros((nv + r + r2, z + r + r2))
+    big[np.arange(nv), n + np.arange(nv)] = scale  # the ramp: τ₂ − τ₁ [N·m]
+    big[free, np.arange(n)] = -scale[free]
+    big[nv : nv + r, :n] = A[:, :n]
+    big[nv : nv + r, z : z + r] = A[:, n:]
+    big[nv + r :, :z] = extra.A / extra.unit[:, None]
+    big[nv + r :, z + r :] = -np.eye(r2)
+    reach = np.minimum(la.rate * (la.horizon - control_dt), 1e30)
+    weight = np.concatenate([H[:n], np.full(nv, RAMP_END_WEIGHT), H[n:width], np.full(r2, POSITION_WEIGHT)])
+    upper = np.concatenate([bu[:n], (la.upper - tau0) / scale, reach, bu[n:], extra.bound / extra.unit])
+    lower = np.concatenate([bl[:n], (la.lower - tau0) / scale, -reach, bl[n:], np.full(r2, -1e30)])
+    x, _, flag, _ = daqp.solve(
+        np.diag(weight),
+        np.zeros(weight.size),
+        big,
+        upper,
+        lower,
+        np.zeros(upper.size, dtype=np.int32),
+        primal_tol=1e-10,
+    )
+    if flag != 1 or not np.all(np.isfinite(x)):
+        return None
+    return np.asarray(x[:n], dtype=float)

@@ -47,6 +47,7 @@ __all__ = [
     "MIN_BRAKE_SHARE",
     "POSITION_WEIGHT",
     "RAMP_BAND_SHARE",
+    "RAMP_END_WEIGHT",
     "RAMP_PERIODS",
     "RECOVERY_SHARE",
     "SIGMA_MAX",
@@ -66,6 +67,7 @@ __all__ = [
     "recovery_ramp",
     "recovery_speed",
     "reference_speed",
+    "reversal_time",
 ]
 
 #: Depth into a band (σ) past which the barrier is frozen and the recovery force acts.
@@ -116,6 +118,9 @@ UNREACHABLE_SHARE = 0.1
 #: recoveries behind their plan (the torque ramps up first), 4 let xarm7 cross again from a
 #: light configuration.
 GATHER_HEADROOM = 2.0
+#: Cost, per effort limit, of the lookahead's ramp heading away from the candidate torque,
+#: against 1 for this period's torque change.
+RAMP_END_WEIGHT = 0.1
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9
 
@@ -278,6 +283,14 @@ def rate_limited_braking_distance(speed_limit: Array, a_brake: Array, jerk: Arra
     v = np.where(finite, speed_limit, 0.0)
     s = stopping_distance(v, np.zeros_like(v), a_brake, jerk)[0]
     return np.where(finite, s, np.inf)
+
+
+def reversal_time(effort: Array, rate: Array) -> float:
+    """The lookahead's horizon [s]: the longest time a torque rate ``rate`` [N·m/s] takes to
+    take a torque from one effort limit ``effort`` [N·m] to the other, ``2 τ_max / R``, over the
+    DoFs given (the limited ones).
+    """
+    return float(np.max(2.0 * effort / rate)) if effort.size else 0.0
 
 
 def per_limited(x: ArrayLike, robot: Robot, what: str) -> Array:
