@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .braking import braking_speed_bound, governed_speed_bound, stopping_distance
+from .lookahead import Lookahead
 from .parameters import (
     BRAKING_WATCH,
     CONFIGURATION_JERK_SHARE,
@@ -249,16 +250,43 @@ class Envelope:
             lo = np.where(np.isfinite(lo), vf + down * np.where(down <= 0.0, 1.0 - e, 1.0 + e), lo)
         return lo, hi
 
+    def _ahead(self, ql: Array) -> tuple[Array, Array]:
+        """Per limited DoF: the distance to the held limit ahead [rad] and the sign of the way
+        toward it (+1 toward the upper limit).
+        """
+        assert self.rate_limited is not None
+        return self.rate_limited.halfrange - np.abs(ql - self.center), np.where(ql > self.center, 1.0, -1.0)
+
     def _toward(self, ql: Array, v: Array, a: Array) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
         """Per limited DoF: the distance to the held limit ahead [rad], and the next-step speed
         [rad/s] and acceleration [rad/s²] toward it under ``a``, and which side it is on.
         """
-        assert self.rate_limited is not None
-        upper_side = ql > self.center
-        sign = np.where(upper_side, 1.0, -1.0)
-        d = self.rate_limited.halfrange - np.abs(ql - self.center)
+        d, sign = self._ahead(ql)
         al = sign * a[self.limited]
-        return d, sign * v[self.limited] + al * self.control_dt, al, upper_side
+        return d, sign * v[self.limited] + al * self.control_dt, al, sign > 0.0
+
+    def lookahead(
+        self,
+        ql: Array,
+        sig: Array,
+        jerk: Array,
+        a_free: Array | None,
+        rate: Array,
+        box: tuple[Array, Array],
+        horizon: float,
+    ) -> Lookahead:
+        """Under a rate limit, what the filter's lookahead needs at the limited positions ``ql``
+        and depths ``sig``: ``jerk`` is the jerk the braking rows count on there
+        (:meth:`configuration_jerk`), ``a_free`` the free acceleration (``None`` without an
+        inertia error), ``rate`` the torque rates and ``box`` the effort limits, ``(nv,)`` each,
+        and ``horizon`` the lookahead's horizon [s]. Joints past the frozen depth get no rows.
+        """
+        assert self.rate_limited is not None
+        d, sign = self._ahead(ql)
+        return Lookahead(
+            self.limited, sign, d, self.rate_limited.deceleration, jerk, sig < SIGMA_MAX, self.reference_speed,
+            a_free, self.inertia_error, rate, box[0], box[1], horizon,
+        )  # fmt: skip
 
     def configuration_jerk(self, minv: Array) -> Array:
         r"""The jerk [rad/s³] the braking rows count on per limited DoF at a configuration whose

@@ -244,7 +244,7 @@ def _ramped(
     extra = lookahead_rows(la, v, a0, minv, free, scale, control_dt)
     if extra is None:
         return None
-    nv, n, (r, width) = v.size, free.size, A.shape
+    nv, n, r = v.size, free.size, A.shape[0]
     r2 = extra.bound.size
     z = n + nv  # this period's free torques, then the ramp's end
     big = np.zeros((nv + r + r2, z + r + r2))
@@ -255,7 +255,7 @@ def _ramped(
     big[nv + r :, :z] = extra.A / extra.unit[:, None]
     big[nv + r :, z + r :] = -np.eye(r2)
     reach = np.minimum(la.rate * (la.horizon - control_dt), 1e30)
-    weight = np.concatenate([H[:n], np.full(nv, RAMP_END_WEIGHT), H[n:width], np.full(r2, POSITION_WEIGHT)])
+    weight = np.concatenate([H[:n], np.full(nv, RAMP_END_WEIGHT), H[n:], np.full(r2, POSITION_WEIGHT)])
     upper = np.concatenate([bu[:n], (la.upper - tau0) / scale, reach, bu[n:], extra.bound / extra.unit])
     lower = np.concatenate([bl[:n], (la.lower - tau0) / scale, -reach, bl[n:], np.full(r2, -1e30)])
     x, _, flag, _ = daqp.solve(

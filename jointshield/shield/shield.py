@@ -51,8 +51,7 @@ from ..validation import flag, real_array, real_number, torque_rates, vector, wh
 from .dynamics import ClosedLoop
 from .envelope import Envelope, GatherRate, RateLimitedBrake
 from .filter import Recovery, filter_torque
-from .lookahead import Lookahead
-from .parameters import SIGMA_MAX, ShieldParameters, derive_parameters, reversal_time
+from .parameters import ShieldParameters, derive_parameters, reversal_time
 from .terms import BarrierTerms
 
 Array = NDArray[np.float64]
@@ -645,7 +644,9 @@ class Shield:
         if outside or bool(((vn > rows.hi) | (vn < rows.lo)).any()):
             minv = self.dynamics.inverse_mass(q, dense) if minv is None else minv
             recovery = None if box is None else self._recovery(ql, v, tau_out, a, minv, box, gather)
-            ahead = None if jerk is None or self._horizon <= self.control_dt else self._lookahead(ql, sig, jerk, free)
+            ahead = None
+            if jerk is not None and self.torque_rate is not None and self._horizon > self.control_dt:
+                ahead = self.envelope.lookahead(ql, sig, jerk, free, self.torque_rate, self._box, self._horizon)
             tau_out, a, _ = filter_torque(
                 v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, box is not None, recovery, ahead
             )
@@ -666,30 +667,6 @@ class Shield:
         rate[self._iv] = gather(ql > self.envelope.center)
         p, a_held = self.parameters, a + minv @ (box.held - tau)
         return Recovery(rate, box.held, a_held, v, p.speed_limit, p.torque_rate)
-
-    def _lookahead(self, ql: Array, sig: Array, jerk: Array, free: Array | None) -> Lookahead:
-        """What the filter's lookahead needs at the limited positions ``ql`` and depths ``sig``:
-        ``jerk`` is the jerk the braking rows count on there, ``free`` the free acceleration
-        (``None`` without an inertia error).
-        """
-        env = self.envelope
-        assert env.rate_limited is not None and self.torque_rate is not None
-        upper_side = ql > env.center
-        return Lookahead(
-            self._iv,
-            np.where(upper_side, 1.0, -1.0),
-            env.rate_limited.halfrange - np.abs(ql - env.center),
-            self._a_brake,
-            jerk,
-            sig < SIGMA_MAX,
-            env.reference_speed,
-            free,
-            self._inertia_error,
-            self.torque_rate,
-            self._box[0],
-            self._box[1],
-            self._horizon,
-        )
 
     def _check_outside(self, ql: Array, sig: Array) -> None:
         """With ``outside="raise"``: :class:`OutsideLimitsError` for joints past their URDF limit."""
