@@ -650,11 +650,11 @@ def lookahead_at(
     return r, la, (q, v), tau, a0, minv
 
 
-def with_distance(la: Lookahead, distance: np.ndarray) -> Lookahead:
-    """``la`` with the distances to the held limits ``distance``."""
+def with_distance(la: Lookahead, distance: np.ndarray, trust: np.ndarray | None = None) -> Lookahead:
+    """``la`` with the distances to the held limits ``distance`` (and the ``trust``)."""
     return Lookahead(
         la.limited, la.sign, distance, la.deceleration, la.jerk, la.active, la.unit, la.free,
-        la.inertia_error, la.rate, la.lower, la.upper, la.horizon,
+        la.inertia_error, la.rate, la.lower, la.upper, la.horizon, la.trust if trust is None else trust,
     )  # fmt: skip
 
 
@@ -685,13 +685,15 @@ def predicted_stop(
     return float(sg * x[0] + s)
 
 
-@pytest.mark.parametrize("inertia_error", [0.0, 0.2])
-def test_the_lookahead_rows_are_the_predicted_stop_linearised(inertia_error: float) -> None:
+@pytest.mark.parametrize(("inertia_error", "trusted"), [(0.0, False), (0.2, False), (0.2, True)])
+def test_the_lookahead_rows_are_the_predicted_stop_linearised(inertia_error: float, trusted: bool) -> None:
     """Each row of :func:`lookahead_rows` at random states near panda's limits: its bound is the
     distance left to the held limit less the displacement at the horizon and the rate-limited
     brake's stopping distance from there, at the candidate, and its coefficients are their
     gradient in both torques, both against the fine integration of the ramp with Pinocchio's
-    :math:`M^{-1}` and finite differences; on both plants within the inertia error.
+    :math:`M^{-1}` and finite differences; on both plants within the inertia error. With a
+    ``trust`` below 1, the ramp's end alone counts for that share of its gradient, and both
+    torques moved together (the torque held over the horizon) for all of it.
     """
     from jointshield.shield.lookahead import lookahead_rows
 
@@ -699,6 +701,10 @@ def test_the_lookahead_rows_are_the_predicted_stop_linearised(inertia_error: flo
     dt, checked, e = 1e-3, 0, 1e-4
     for _ in range(12):
         r, la, (q, v), tau, a0, minv = lookahead_at("panda", rng, inertia_error)
+        trust = np.ones(la.limited.size)
+        if trusted:
+            trust = rng.uniform(0.1, 1.0, la.limited.size)
+            la = with_distance(la, la.distance, trust)
         scale = np.array(r.effort_limit)
         free = np.flatnonzero(rng.random(r.nv) < 0.7)
         rows = lookahead_rows(la, v, a0, minv, free, scale, dt)
@@ -714,7 +720,8 @@ def test_the_lookahead_rows_are_the_predicted_stop_linearised(inertia_error: flo
                 dz[j] = e
                 up = predicted_stop(la, v, a0, minv, scale, dt, zero, dz, k, rows)
                 down = predicted_stop(la, v, a0, minv, scale, dt, zero, -dz, k, rows)
-                assert rows.A[k, free.size + j] == pytest.approx((up - down) / (2 * e), rel=1e-3, abs=1e-5)
+                share = trust[la.limited == rows.dof[k]][0]
+                assert rows.A[k, free.size + j] == pytest.approx(share * (up - down) / (2 * e), rel=1e-3, abs=1e-5)
                 if j in free:  # this period's torque moves the ramp's start and, held, its end
                     up = predicted_stop(la, v, a0, minv, scale, dt, dz, dz, k, rows)
                     down = predicted_stop(la, v, a0, minv, scale, dt, -dz, -dz, k, rows)
@@ -722,6 +729,46 @@ def test_the_lookahead_rows_are_the_predicted_stop_linearised(inertia_error: flo
                     assert both == pytest.approx((up - down) / (2 * e), rel=1e-3, abs=1e-5)
             checked += 1
     assert checked > 20
+
+
+@pytest.mark.parametrize("inertia_error", [0.0, 0.2])
+def test_the_lookahead_reach_is_where_a_solution_takes_a_joint_past_the_watch(inertia_error: float) -> None:
+    """:func:`lookahead_reach` at random torque changes for this period and the ramp's end:
+    a DoF is reached exactly where, on some plant within the inertia error, the fine
+    integration of the ramp plus the rate-limited brake's stop passes ``BRAKING_WATCH`` of the
+    distance left; a DoF in ``watched`` gets rows wherever it is, with the same bound.
+    """
+    from jointshield.shield.lookahead import lookahead_reach, lookahead_rows
+    from jointshield.shield.parameters import BRAKING_WATCH
+
+    rng = np.random.default_rng(31)
+    dt, seen = 1e-3, {True: 0, False: 0}
+    for _ in range(20):
+        r, la, (q, v), tau, a0, minv = lookahead_at("panda", rng, inertia_error)
+        scale = np.array(r.effort_limit)
+        every = np.arange(r.nv)
+        rows = lookahead_rows(la, v, a0, minv, every, scale, dt, watched=np.ones(r.nv, dtype=bool))
+        assert rows is not None
+        for k in range(rows.bound.size):  # every active DoF, each plant, room or not
+            room = la.distance[la.limited == rows.dof[k]][0]
+            zero = np.zeros(r.nv)
+            assert rows.bound[k] == pytest.approx(
+                room - predicted_stop(la, v, a0, minv, scale, dt, zero, zero, k, rows), rel=1e-6, abs=1e-7
+            )
+        plants = sorted(set(rows.plant.tolist()))
+        assert rows.bound.size == len(plants) * int(la.active.sum())
+        z1, z2 = rng.uniform(-0.05, 0.05, r.nv), rng.uniform(-0.5, 0.5, r.nv)
+        reach = lookahead_reach(la, v, a0 + minv @ (scale * z1), a0 + minv @ (scale * z2), dt)
+        for i in la.limited:
+            k = np.flatnonzero(rows.dof == i)
+            if not k.size:  # recovering: no rows, never reached
+                assert not reach[i]
+                continue
+            room = la.distance[la.limited == i][0]
+            stops = [predicted_stop(la, v, a0, minv, scale, dt, z1, z2, int(kk), rows) for kk in k]
+            assert reach[i] == (max(stops) > BRAKING_WATCH * room)
+            seen[bool(reach[i])] += 1
+    assert seen[True] > 10 and seen[False] > 10
 
 
 def test_slack_lookahead_rows_leave_the_filter_as_it_was() -> None:
@@ -789,13 +836,14 @@ def scenario_run(name: str, scenario: str, cutoff: float | None = None, **shield
 @pytest.mark.parametrize("scenario", ["mass0.8", "mass1.2"])
 def test_a_told_inertia_error_holds_xarm7_where_the_untold_shield_fails(scenario: str) -> None:
     """On plants 20 % lighter and heavier than the model, the shield told the error holds every
-    limit where the untold one crosses or overshoots, within 1.1 × v_max (1.09 × on the heavier
-    plant: the braking rows count on the configuration's jerk, and the filter looks ahead).
+    limit where the untold one crosses or overshoots, within 1.05 × v_max (the heavier plant
+    reached 1.09 × before the lookahead counted a planned torque change for what it does in the
+    heaviest configuration).
     """
     untold, untold_speed = scenario_run("xarm7", scenario)
     told, speed = scenario_run("xarm7", scenario, inertia_error=0.2)
     assert untold > 0.0 or untold_speed > 1.05, "the shield not told of the error did as well: the test shows nothing"
-    assert told == 0.0 and speed <= 1.1
+    assert told == 0.0 and speed <= 1.05
 
 
 @pytest.mark.slow
@@ -834,6 +882,10 @@ def test_told_the_filter_panda_keeps_its_speeds() -> None:
         ("panda", 109440),
         ("panda", 106143),
         ("xarm7", 107431),
+        ("xarm7", 103096),
+        ("xarm7", 103392),
+        ("xarm7", 104133),
+        ("xarm7", 109747),
     ],
 )
 def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
@@ -845,8 +897,10 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
     106280, and xarm7, 102771) a velocity row whose bounds cross braked its joint and the
     shield was told the filter, (xarm7, 100091) a recovering joint's push was capped, (xarm7
     101184, 102621 and 103467, panda 104227 and 109440) the cap let a joint still moving out
-    push as far as it can take back, and (panda 106143, xarm7 107431) the filter looked a
-    reversal time ahead.
+    push as far as it can take back, (panda 106143, xarm7 107431) the filter looked a
+    reversal time ahead, and (xarm7 103096, 103392, 104133 and 109747) the lookahead counted a
+    planned torque change for what it does in the heaviest configuration and gave rows to the
+    joints the filter's solution takes toward their limits.
     """
     from jointshield.bench import soak
 
@@ -857,13 +911,7 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
 
 #: Rollouts of the rate-limited soak (seeds 100000–109999, ``--rate-limited 1``) that cross on
 #: this version (docs/hardening.md section 8).
-STILL_CROSSING = [
-    ("xarm7", 103096),
-    ("xarm7", 103392),
-    ("xarm7", 104133),
-    ("xarm7", 104995),
-    ("xarm7", 109747),
-]
+STILL_CROSSING = [("xarm7", 104995)]
 
 
 @pytest.mark.slow

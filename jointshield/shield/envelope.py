@@ -270,6 +270,7 @@ class Envelope:
         ql: Array,
         sig: Array,
         jerk: Array,
+        minv: Array,
         a_free: Array | None,
         rate: Array,
         box: tuple[Array, Array],
@@ -277,15 +278,20 @@ class Envelope:
     ) -> Lookahead:
         """Under a rate limit, what the filter's lookahead needs at the limited positions ``ql``
         and depths ``sig``: ``jerk`` is the jerk the braking rows count on there
-        (:meth:`configuration_jerk`), ``a_free`` the free acceleration (``None`` without an
-        inertia error), ``rate`` the torque rates and ``box`` the effort limits, ``(nv,)`` each,
-        and ``horizon`` the lookahead's horizon [s]. Joints past the frozen depth get no rows.
+        (:meth:`configuration_jerk`), ``minv`` the configuration's :math:`M^{-1}`, ``a_free``
+        the free acceleration (``None`` without an inertia error), ``rate`` the torque rates and
+        ``box`` the effort limits, ``(nv,)`` each, and ``horizon`` the lookahead's horizon [s].
+        Joints past the frozen depth get no rows. A torque change along the ramp counts for what
+        it does in the heaviest configuration, :math:`1/M_{ii,max}` on a joint's own
+        acceleration, where this configuration's :math:`(M^{-1})_{ii}` says more: the arm moves
+        over the horizon, and a light configuration's inverse inertia does not last.
         """
         assert self.rate_limited is not None
         d, sign = self._ahead(ql)
+        trust = np.minimum(1.0, 1.0 / (self.inertia * np.diag(minv)[self.limited]))
         return Lookahead(
             self.limited, sign, d, self.rate_limited.deceleration, jerk, sig < SIGMA_MAX, self.reference_speed,
-            a_free, self.inertia_error, rate, box[0], box[1], horizon,
+            a_free, self.inertia_error, rate, box[0], box[1], horizon, trust,
         )  # fmt: skip
 
     def configuration_jerk(self, minv: Array) -> Array:

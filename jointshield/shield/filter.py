@@ -16,8 +16,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .envelope import Rows
-from .lookahead import Lookahead, lookahead_rows
-from .parameters import GATHER_HEADROOM, JERK_SHARE, POSITION_WEIGHT, RAMP_END_WEIGHT, UNREACHABLE_SHARE
+from .lookahead import Lookahead, LookaheadRows, lookahead_reach, lookahead_rows
+from .parameters import (
+    GATHER_HEADROOM,
+    JERK_SHARE,
+    LOOKAHEAD_PASSES,
+    POSITION_WEIGHT,
+    RAMP_END_WEIGHT,
+    UNREACHABLE_SHARE,
+)
 
 Array = NDArray[np.float64]
 
@@ -209,12 +216,10 @@ def filter_torque(
     solver: Literal["daqp", "bvls"] = "daqp"
     x = None if lookahead is None else _ramped(lookahead, v, a0, tau0, minv, scale, free, control_dt, A, H, bu, bl)
     if x is None:
-        x, _, flag, _ = daqp.solve(
-            np.diag(H), np.zeros(n + r), A, bu, bl, np.zeros(n + r, dtype=np.int32), primal_tol=1e-10
-        )
-        if flag != 1 or not np.all(np.isfinite(x)):
-            x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
-            solver = "bvls"
+        x = _daqp(H, A, bu, bl)
+    if x is None:
+        x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
+        solver = "bvls"
     dtau = np.zeros(v.size)
     dtau[free] = sc * np.asarray(x[:n], dtype=float)
     return Filtered(tau0 + dtau, a0 + minv @ dtau, solver)
@@ -238,13 +243,64 @@ def _ramped(
     slack per row) with the lookahead: the torque :math:`\tau_2` the ramp heads for, per effort
     limit within the effort limits and :math:`R\,(T - \Delta t)` of this period's torque, at
     ``RAMP_END_WEIGHT`` of the cost of this period's change, and the rows at the horizon with
-    their slacks at ``POSITION_WEIGHT``. Returns the solution, or ``None`` where no row applies or
-    DAQP stops short (the filter then solves its problem without the lookahead).
+    their slacks at ``POSITION_WEIGHT``. Where the solution (without rows, the ramp held at it)
+    takes a joint without rows past ``BRAKING_WATCH`` (:func:`lookahead_reach`), the problem is
+    solved again with that joint's rows too, ``LOOKAHEAD_PASSES`` problems at most. Returns the
+    last solution's torques, or ``None`` where no row applies or DAQP stops short the first
+    time (the filter then solves its problem without the lookahead).
     """
-    extra = lookahead_rows(la, v, a0, minv, free, scale, control_dt)
-    if extra is None:
+    nv, n = v.size, free.size
+    watched = np.zeros(nv, dtype=bool)
+    x: Array | None = None
+    for _ in range(LOOKAHEAD_PASSES):
+        extra = lookahead_rows(la, v, a0, minv, free, scale, control_dt, watched)
+        y = (
+            _daqp(H, A, bu, bl)
+            if extra is None
+            else _with_rows(la, extra, tau0, scale, free, control_dt, (A, H, bu, bl))
+        )
+        if y is None:
+            break
+        x = y
+        dtau = np.zeros(nv)
+        dtau[free] = scale[free] * y[:n]
+        end = dtau if extra is None else scale * y[n : n + nv]
+        if extra is not None:
+            watched[extra.dof] = True
+        reach = lookahead_reach(la, v, a0 + minv @ dtau, a0 + minv @ end, control_dt)
+        if not (reach & ~watched).any():
+            break
+        watched |= reach
+    return None if x is None else x[:n]
+
+
+def _daqp(H: Array, A: Array, bu: Array, bl: Array) -> Array | None:
+    r"""DAQP's solution of :math:`\min \sum_k H_k x_k^2` within ``bl ≤ x ≤ bu`` (the first
+    entries) and ``bl ≤ A x ≤ bu`` (the rest), or ``None`` where it stops short.
+    """
+    x, _, flag, _ = daqp.solve(
+        np.diag(H), np.zeros(H.size), A, bu, bl, np.zeros(bu.size, dtype=np.int32), primal_tol=1e-10
+    )
+    if flag != 1 or not np.all(np.isfinite(x)):
         return None
-    nv, n, r = v.size, free.size, A.shape[0]
+    return np.asarray(x, dtype=float)
+
+
+def _with_rows(
+    la: Lookahead,
+    extra: LookaheadRows,
+    tau0: Array,
+    scale: Array,
+    free: NDArray[np.intp],
+    control_dt: float,
+    problem: tuple[Array, Array, Array, Array],
+) -> Array | None:
+    """The filter's ``problem`` (``A``, ``H``, ``bu``, ``bl``) with the ramp's end and the
+    lookahead rows ``extra``: its solution (this period's free torques, the ramp's end, the
+    slacks) or ``None`` where DAQP stops short.
+    """
+    A, H, bu, bl = problem
+    nv, n, r = scale.size, free.size, A.shape[0]
     r2 = extra.bound.size
     z = n + nv  # this period's free torques, then the ramp's end
     big = np.zeros((nv + r + r2, z + r + r2))
@@ -258,15 +314,4 @@ def _ramped(
     weight = np.concatenate([H[:n], np.full(nv, RAMP_END_WEIGHT), H[n:], np.full(r2, POSITION_WEIGHT)])
     upper = np.concatenate([bu[:n], (la.upper - tau0) / scale, reach, bu[n:], extra.bound / extra.unit])
     lower = np.concatenate([bl[:n], (la.lower - tau0) / scale, -reach, bl[n:], np.full(r2, -1e30)])
-    x, _, flag, _ = daqp.solve(
-        np.diag(weight),
-        np.zeros(weight.size),
-        big,
-        upper,
-        lower,
-        np.zeros(upper.size, dtype=np.int32),
-        primal_tol=1e-10,
-    )
-    if flag != 1 or not np.all(np.isfinite(x)):
-        return None
-    return np.asarray(x[:n], dtype=float)
+    return _daqp(weight, big, upper, lower)

@@ -27,7 +27,21 @@ The rows, linearised at :math:`\tau_1 = \tau_2` = the candidate torque, on every
 ``inertia_error``: each limited joint that is not recovering keeps, toward its near limit,
 :math:`x_T + S(v_T, a_T) \le d` (:func:`~jointshield.shield.braking.stopping_distance`, ``d`` the
 distance to the held limit now) where the candidate takes :math:`x_T + S` past ``BRAKING_WATCH``
-of ``d``. Rows on the speeds at :math:`T` as well, :math:`|v_T| \le v_{max}`, held more rollouts of
+of ``d``, or where the filter's solution does (:func:`lookahead_reach`): the torques it chooses
+for the other joints' rows can take toward its limit a joint the candidate leaves room, and the
+filter then solves again with that joint's rows, up to ``LOOKAHEAD_PASSES`` problems in all.
+Linearised at the solution instead, the rows held as many of the soak's rollouts but let xarm7's
+shoulder reach 1.14 × :math:`v_{max}` on its 20 % lighter plant in the rate bench (1.001 at the
+candidate).
+
+:math:`M^{-1}` frozen at this configuration overstates what a torque change along the ramp does
+where the configuration is light: the arm moves over the horizon. In the rows the ramp's change
+:math:`\tau_2 - \tau_1` counts for the share ``trust`` of what the frozen :math:`M^{-1}` says,
+:math:`\min(1, 1/(M_{ii,max} (M^{-1})_{ii}))` on joint ``i``'s rows: what its own torque does in
+the heaviest configuration. The torque held over the horizon counts in full. Without it, on xarm7
+(soak seed 103392) the filter kept raising a joint's torque toward its limit for its neighbours'
+rows, counting on a ramp back through an :math:`(M^{-1})_{ii}` of 22 that had fallen to 4 by the
+time the ramp ran. Rows on the speeds at :math:`T` as well, :math:`|v_T| \le v_{max}`, held more rollouts of
 the soak but took xarm7 to 1.27 and 1.33 × :math:`v_{max}` on its ±20 % plants in the rate bench
 (1.001 and 1.09 without them); they are not used.
 """
@@ -44,7 +58,7 @@ from .parameters import BRAKING_WATCH
 
 Array = NDArray[np.float64]
 
-__all__ = ["Lookahead", "LookaheadRows", "lookahead_rows", "ramp_weights"]
+__all__ = ["Lookahead", "LookaheadRows", "lookahead_reach", "lookahead_rows", "ramp_weights"]
 
 
 class Lookahead(NamedTuple):
@@ -75,6 +89,10 @@ class Lookahead(NamedTuple):
     upper: Array
     #: The horizon :math:`T` [s].
     horizon: float
+    #: The share of what this configuration's :math:`M^{-1}` says a torque change along the ramp
+    #: does to a limited DoF that its rows count on, :math:`\min(1, 1/(M_{ii,max} (M^{-1})_{ii}))`
+    #: (1 where not given).
+    trust: Array | None = None
 
 
 class LookaheadRows(NamedTuple):
@@ -99,31 +117,75 @@ def ramp_weights(control_dt: float, horizon: float) -> tuple[float, float, float
     return 0.5 * dt * dt + dt * s + s * s / 3.0, s * s / 6.0, dt + 0.5 * s, 0.5 * s
 
 
+def _stops(la: Lookahead, v: Array, a1: Array, a2: Array, control_dt: float) -> tuple[Array, Array, Array, Array]:
+    """Per active limited DoF, for the plant's accelerations ``a1`` over the period and ``a2`` at
+    the horizon: the displacement toward the near limit at the horizon plus the stopping
+    distance from there [rad], and that stopping distance's gradient in the speed and in the
+    acceleration there, and the distance left to the held limit now.
+    """
+    c1, c2, e1, e2 = ramp_weights(control_dt, la.horizon)
+    act, sg = la.limited[la.active], la.sign[la.active]
+    xt = sg * (v[act] * la.horizon + c1 * a1[act] + c2 * a2[act])
+    vt = sg * (v[act] + e1 * a1[act] + e2 * a2[act])
+    s, s_v, s_a = stopping_distance(vt, sg * a2[act], la.deceleration[la.active], la.jerk[la.active])
+    return xt + s, s_v, s_a, la.distance[la.active]
+
+
+def _plants(la: Lookahead) -> tuple[Array, tuple[float, ...]]:
+    """The free acceleration and the plants (multiples of the model's masses) the rows hold on."""
+    af = np.zeros(la.rate.size) if la.free is None else la.free
+    if not la.inertia_error or la.free is None:
+        return af, (1.0,)
+    return af, (1.0 - la.inertia_error, 1.0 + la.inertia_error)
+
+
 def lookahead_rows(
-    la: Lookahead, v: Array, a0: Array, minv: Array, free: NDArray[np.intp], scale: Array, control_dt: float
+    la: Lookahead,
+    v: Array,
+    a0: Array,
+    minv: Array,
+    free: NDArray[np.intp],
+    scale: Array,
+    control_dt: float,
+    watched: NDArray[np.bool_] | None = None,
 ) -> LookaheadRows | None:
     """The lookahead's rows at the candidate, whose acceleration is ``a0``; ``free`` are the
     DoFs whose torque this period the filter decides, ``scale`` the effort limits (1 where
-    none). ``None`` where no row applies.
+    none). A DoF in ``watched`` ``(nv,)`` gets its rows even where the candidate leaves it room
+    (:func:`lookahead_reach`). ``None`` where no row applies.
     """
     c1, c2, e1, e2 = ramp_weights(control_dt, la.horizon)
-    T = la.horizon
-    af = np.zeros(v.size) if la.free is None else la.free
-    plants = (1.0,) if not la.inertia_error or la.free is None else (1.0 - la.inertia_error, 1.0 + la.inertia_error)
+    af, plants = _plants(la)
     act, sg = la.limited[la.active], la.sign[la.active]
     blocks: list[tuple[Array, Array, Array, NDArray[np.intp], Array]] = []
     for h in plants:
         a = af + (a0 - af) / h  # the plant's acceleration at the candidate
-        xt, vt = sg * (v[act] * T + (c1 + c2) * a[act]), sg * (v[act] + (e1 + e2) * a[act])
-        s, s_v, s_a = stopping_distance(vt, sg * a[act], la.deceleration[la.active], la.jerk[la.active])
-        d = la.distance[la.active]
-        k = np.flatnonzero(xt + s > BRAKING_WATCH * d)
+        stop, s_v, s_a, d = _stops(la, v, a, a, control_dt)
+        near = stop > BRAKING_WATCH * d
+        k = np.flatnonzero(near if watched is None else near | watched[act])
         if k.size:
             g = (minv[act[k]] / h) * sg[k, None]
             g1, g2 = (c1 + s_v[k] * e1)[:, None] * g, (c2 + s_v[k] * e2 + s_a[k])[:, None] * g
-            unit = la.unit[la.active][k] * T
+            if la.trust is not None:  # the ramp's change from τ₁ counts for its trusted share
+                kappa = la.trust[la.active][k, None]
+                g1, g2 = g1 + (1.0 - kappa) * g2, kappa * g2
+            unit = la.unit[la.active][k] * la.horizon
             rows = np.hstack([g1[:, free] * scale[free], g2 * scale])
-            blocks.append((rows, d[k] - xt[k] - s[k], unit, act[k], np.full(k.size, h)))
+            blocks.append((rows, d[k] - stop[k], unit, act[k], np.full(k.size, h)))
     if not blocks:
         return None
     return LookaheadRows(*(np.concatenate(parts) for parts in zip(*blocks, strict=True)))
+
+
+def lookahead_reach(la: Lookahead, v: Array, a1: Array, a2: Array, control_dt: float) -> NDArray[np.bool_]:
+    """Which DoFs ``(nv,)`` the model's accelerations ``a1`` this period and ``a2`` at the
+    ramp's end (a solution of the filter's) take past ``BRAKING_WATCH`` of the distance left,
+    on any plant within the inertia error: those get lookahead rows too.
+    """
+    af, plants = _plants(la)
+    act = la.limited[la.active]
+    out = np.zeros(v.size, dtype=bool)
+    for h in plants:
+        stop, _, _, d = _stops(la, v, af + (a1 - af) / h, af + (a2 - af) / h, control_dt)
+        out[act[stop > BRAKING_WATCH * d]] = True
+    return out

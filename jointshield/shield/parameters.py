@@ -41,6 +41,7 @@ __all__ = [
     "GOVERNOR_DECAY",
     "INERTIA_FLOOR",
     "JERK_SHARE",
+    "LOOKAHEAD_PASSES",
     "MARGIN",
     "MARGIN_MAX_SHARE",
     "MARGIN_SHARE",
@@ -121,6 +122,10 @@ GATHER_HEADROOM = 2.0
 #: Cost, per effort limit, of the lookahead's ramp heading away from the candidate torque,
 #: against 1 for this period's torque change.
 RAMP_END_WEIGHT = 0.1
+#: Most problems the filter solves with the lookahead in one step: it solves again while its
+#: solution takes a joint without lookahead rows past ``BRAKING_WATCH`` (the filter's
+#: ``_ramped``).
+LOOKAHEAD_PASSES = 3
 #: Floor on a sampled diagonal inertia [kg·m²].
 INERTIA_FLOOR = 1e-9
 

@@ -646,7 +646,7 @@ class Shield:
             recovery = None if box is None else self._recovery(ql, v, tau_out, a, minv, box, gather)
             ahead = None
             if jerk is not None and self.torque_rate is not None and self._horizon > self.control_dt:
-                ahead = self.envelope.lookahead(ql, sig, jerk, free, self.torque_rate, self._box, self._horizon)
+                ahead = self.envelope.lookahead(ql, sig, jerk, minv, free, self.torque_rate, self._box, self._horizon)
             tau_out, a, _ = filter_torque(
                 v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, box is not None, recovery, ahead
             )
