@@ -646,6 +646,7 @@ def lookahead_at(
         -np.array(r.effort_limit),
         np.array(r.effort_limit),
         0.174,
+        np.ones(lim.size),
     )
     return r, la, (q, v), tau, a0, minv
 

@@ -214,9 +214,10 @@ def filter_torque(
     bu = np.concatenate([(upper - tau0)[free] / sc, (rows.hi - vn) / unit])
     bl = np.concatenate([(lower - tau0)[free] / sc, (rows.lo - vn) / unit])
     solver: Literal["daqp", "bvls"] = "daqp"
-    x = None if lookahead is None else _ramped(lookahead, v, a0, tau0, minv, scale, free, control_dt, A, H, bu, bl)
-    if x is None:
+    if lookahead is None:
         x = _daqp(H, A, bu, bl)
+    else:
+        x = _ramped(lookahead, v, a0, tau0, minv, scale, free, control_dt, A, H, bu, bl)
     if x is None:
         x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
         solver = "bvls"
@@ -246,8 +247,8 @@ def _ramped(
     their slacks at ``POSITION_WEIGHT``. Where the solution (without rows, the ramp held at it)
     takes a joint without rows past ``BRAKING_WATCH`` (:func:`lookahead_reach`), the problem is
     solved again with that joint's rows too, ``LOOKAHEAD_PASSES`` problems at most. Returns the
-    last solution's torques, or ``None`` where no row applies or DAQP stops short the first
-    time (the filter then solves its problem without the lookahead).
+    last solution's torques; where DAQP stops short on the first problem with rows, the
+    solution of the problem without them; ``None`` where DAQP stops short on that.
     """
     nv, n = v.size, free.size
     watched = np.zeros(nv, dtype=bool)
@@ -260,6 +261,8 @@ def _ramped(
             else _with_rows(la, extra, tau0, scale, free, control_dt, (A, H, bu, bl))
         )
         if y is None:
+            if x is None and extra is not None:  # the problem with rows stopped short: without them
+                x = _daqp(H, A, bu, bl)
             break
         x = y
         dtau = np.zeros(nv)

@@ -43,7 +43,7 @@ the heaviest configuration. The torque held over the horizon counts in full. Wit
 rows, counting on a ramp back through an :math:`(M^{-1})_{ii}` of 22 that had fallen to 4 by the
 time the ramp ran. Rows on the speeds at :math:`T` as well, :math:`|v_T| \le v_{max}`, held more rollouts of
 the soak but took xarm7 to 1.27 and 1.33 × :math:`v_{max}` on its ±20 % plants in the rate bench
-(1.001 and 1.09 without them); they are not used.
+(1.001 and 1.09 without them, before the share above); they are not used.
 """
 
 from __future__ import annotations
@@ -90,9 +90,8 @@ class Lookahead(NamedTuple):
     #: The horizon :math:`T` [s].
     horizon: float
     #: The share of what this configuration's :math:`M^{-1}` says a torque change along the ramp
-    #: does to a limited DoF that its rows count on, :math:`\min(1, 1/(M_{ii,max} (M^{-1})_{ii}))`
-    #: (1 where not given).
-    trust: Array | None = None
+    #: does to a limited DoF that its rows count on, :math:`\min(1, 1/(M_{ii,max} (M^{-1})_{ii}))`.
+    trust: Array
 
 
 class LookaheadRows(NamedTuple):
@@ -166,9 +165,8 @@ def lookahead_rows(
         if k.size:
             g = (minv[act[k]] / h) * sg[k, None]
             g1, g2 = (c1 + s_v[k] * e1)[:, None] * g, (c2 + s_v[k] * e2 + s_a[k])[:, None] * g
-            if la.trust is not None:  # the ramp's change from τ₁ counts for its trusted share
-                kappa = la.trust[la.active][k, None]
-                g1, g2 = g1 + (1.0 - kappa) * g2, kappa * g2
+            kappa = la.trust[la.active][k, None]  # the ramp's change from τ₁ counts for its share
+            g1, g2 = g1 + (1.0 - kappa) * g2, kappa * g2
             unit = la.unit[la.active][k] * la.horizon
             rows = np.hstack([g1[:, free] * scale[free], g2 * scale])
             blocks.append((rows, d[k] - stop[k], unit, act[k], np.full(k.size, h)))
