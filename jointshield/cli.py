@@ -36,6 +36,7 @@ __all__ = [
     "bench_parser",
     "comparison_table",
     "faults_parser",
+    "holdable_parser",
     "main",
     "main_parser",
     "rate_parser",
@@ -419,6 +420,22 @@ def soak_parser() -> argparse.ArgumentParser:
         "--list", action="store_true", help="print every violating or non-finite rollout, and every start excursion"
     )
     _scheduler_option(parser)
+    return parser
+
+
+def holdable_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``python -m jointshield.bench.holdable`` (:func:`jointshield.bench.holdable.main`)."""
+    from .bench import holdable, soak
+
+    parser = argparse.ArgumentParser(prog="python -m jointshield.bench.holdable", description=_summary(holdable))
+    parser.add_argument("--robot", required=True, help="example robot name")
+    parser.add_argument("--seed", type=int, required=True, help="the soak rollout's seed")
+    parser.add_argument("--faults", choices=soak.FAULT_PROFILES, default="envelope", help="the soak's fault profile")
+    parser.add_argument("--shield", choices=soak.SHIELD_KINDS, default="told", help="the soak's shield")
+    parser.add_argument(
+        "--rate-limited", type=float, default=1.0, metavar="P", help="the soak's share of rate-limited actuators"
+    )
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
     return parser
 
 

@@ -324,6 +324,15 @@ class Integrator:
         self.h = h
         self.nsub = nsub
         self.rk4 = integrator == "rk4"
+        lim = plant.limited
+        self._limited = lim
+        self._iq = plant.q_index[lim]
+        self._lower, self._upper = plant.lower[lim], plant.upper[lim]
+
+    def _limit_distance(self, q: Array) -> Array:
+        """The limited DoFs' distances to their nearer limit (:meth:`Robot.limit_distance`)."""
+        qd = q[self._iq]
+        return np.minimum(qd - self._lower, self._upper - qd)
 
     def _accel(self, q: Array, v: Array, tau: Array) -> Array:
         return np.array(pin.aba(self.model, self.data, q, v, tau))
@@ -332,11 +341,13 @@ class Integrator:
         """``(q, v, worst)`` after one period under ``tau``; ``worst`` the smallest distance to
         each limit over the period's steps (``(nv,)``).
         """
-        worst = self.robot.limit_distance(q)
+        worst = self._limit_distance(q)
         for _ in range(self.nsub):
             q, v = self._rk4(q, v, tau) if self.rk4 else self._euler(q, v, tau)
-            worst = np.minimum(worst, self.robot.limit_distance(q))
-        return q, v, worst
+            worst = np.minimum(worst, self._limit_distance(q))
+        out = np.full(self.robot.nv, np.inf)
+        out[self._limited] = worst
+        return q, v, out
 
     def _euler(self, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
         h = self.h

@@ -152,6 +152,7 @@ def test_forwarded_usage_errors_return_2(tmp_path: Path, capsys: pytest.CaptureF
 TOOLS = [
     ("jointshield.bench.runner", cli.bench_parser, "python -m jointshield.bench", "--task-timeout"),
     ("jointshield.bench.soak", cli.soak_parser, "python -m jointshield.bench.soak", "--rollouts"),
+    ("jointshield.bench.holdable", cli.holdable_parser, "python -m jointshield.bench.holdable", "--seed"),
     ("jointshield.bench.recovery", cli.recovery_parser, "python -m jointshield.bench.recovery", "--past"),
     ("jointshield.bench.faults", cli.faults_parser, "python -m jointshield.bench.faults", "--wide"),
     ("jointshield.bench.step_cost", cli.step_cost_parser, "python -m jointshield.bench.step_cost", "--repeat"),

@@ -9,6 +9,7 @@ import pinocchio as pin
 import pytest
 
 import jointshield as js
+from jointshield.simulation import Integrator
 
 ARRAYS = ("t", "q", "v", "tau_nominal", "tau", "tau_applied", "margin")
 
@@ -37,6 +38,29 @@ def test_margin_is_the_distance_to_the_nearest_limit(planar3: js.Robot) -> None:
     q0 = traj.q[0]
     expected = np.minimum(q0 - planar3.lower, planar3.upper - q0)
     np.testing.assert_allclose(traj.margin[0], expected)
+
+
+def test_a_period_margin_is_the_smallest_over_its_substeps() -> None:
+    """Each joint turns inside the period: the period's margin is an interior substep's, here
+    against the substeps integrated one by one with Pinocchio and measured by the robot.
+    """
+    kinova = js.Robot.from_example("kinova")  # limited and continuous joints (nq 9, nv 6)
+    model, data = kinova.model, kinova.model.createData()
+    lim = kinova.limited
+    q = kinova.neutral()
+    q[kinova.q_index[lim]] = kinova.lower[lim] + 0.01
+    v = np.where(lim, -0.5, 1.0)  # toward the lower limits
+    tau = pin.rnea(model, data, q, v, np.where(lim, 1000.0, 0.0))  # and turned back within 1 ms
+    q1, v1, worst = Integrator(kinova, 1e-4, 10, "euler").period(q, v, tau)
+    qs, vs, margins = q.copy(), v.copy(), [kinova.limit_distance(q)]
+    for _ in range(10):
+        vs = vs + 1e-4 * pin.aba(model, data, qs, vs, tau)
+        qs = pin.integrate(model, qs, vs * 1e-4)
+        margins.append(kinova.limit_distance(qs))
+    np.testing.assert_array_equal(worst, np.min(margins, axis=0))
+    np.testing.assert_array_equal(q1, qs)
+    np.testing.assert_array_equal(v1, vs)
+    assert np.all(worst[lim] < margins[-1][lim]) and np.all(np.isinf(worst[~lim]))
 
 
 def test_shielded_rollout_records_nominal_and_shielded_torques(planar3: js.Robot) -> None:

@@ -380,11 +380,18 @@ def crossings(margin: np.ndarray, held: np.ndarray) -> tuple[float, float]:
 
 
 def run_rollout(
-    robot: str, seed: int, faults: str = "envelope", shield_kind: str = "told", rate_limited: float = 0.0
+    robot: str,
+    seed: int,
+    faults: str = "envelope",
+    shield_kind: str = "told",
+    rate_limited: float = 0.0,
+    in_place: Callable[[Robot], Callable[[float, np.ndarray, np.ndarray], np.ndarray]] | None = None,
 ) -> RolloutResult:
     """Run rollout ``seed`` on ``robot`` (deterministic: the same seed, with the same
     ``faults``, ``shield_kind`` and share ``rate_limited`` of rate-limited actuators, replays the
-    same run).
+    same run). With ``in_place``, the controller ``in_place(robot)`` runs in the shielded
+    nominal's place, from the same start, behind the same actuator and faults, and is judged the
+    same way (:mod:`jointshield.bench.holdable`).
     """
     ro = draw_rollout(robot, seed, faults, shield_kind, rate_limited)
     r = _robot(robot)
@@ -421,6 +428,7 @@ def run_rollout(
     dist = rng.normal(0.0, 1.0, (int(round(ro.duration / ro.control_dt)) + 2, r.nv)) * scale
     dist = np.clip(dist, -scale, scale)
     shielded = shield.wrap(nominal)
+    run = shielded if in_place is None else in_place(r)
     outputs: list[np.ndarray] = []
     plant = _plant(robot, ro.mass_scale) if ro.mass_scale != 1.0 else None
     pmodel = (plant or r).model
@@ -437,9 +445,9 @@ def run_rollout(
 
     def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         first = not outputs
-        tau = shielded(t, q, v)
+        tau = run(t, q, v)
         # behind a told filter, the torque the shield decided is the filter's output
-        decided = shield.last_torque if shield.filter_cutoff is not None else None
+        decided = shield.last_torque if shield.filter_cutoff is not None and in_place is None else None
         if decided is not None and first and held is not None:
             outputs.extend(_in_flight(held, tau, shield.filter_gain, shield.latency))
         outputs.append(tau if decided is None else decided)

@@ -57,8 +57,8 @@ def stopping_distance(v: Array, a: Array, A: Array, J: Array) -> tuple[Array, Ar
     (deceleration ``A`` [rad/s²], jerk ``J`` [rad/s³]), and its gradient. Elementwise.
     """
     v, a = np.asarray(v, dtype=float), np.asarray(a, dtype=float)
-    unlimited = ~np.isfinite(J)
-    if np.any(unlimited):  # an unlimited rate brakes at -A at once
+    if not np.isfinite(J).all():  # an unlimited rate brakes at -A at once
+        unlimited = ~np.isfinite(J)
         J = np.where(unlimited, 1.0, J)
         s, ds_v, ds_a = stopping_distance(v, a, A, J)
         v_out = np.maximum(v, 0.0)
@@ -70,14 +70,16 @@ def stopping_distance(v: Array, a: Array, A: Array, J: Array) -> tuple[Array, Ar
     t1 = np.maximum((a + A) / J, 0.0)
     disc = a * a + 2.0 * J * v
     tp = np.where(disc >= 0.0, (a + np.sqrt(np.maximum(disc, 0.0))) / J, -np.inf)
+    half_a = 0.5 * a
     v1 = v + a * t1 - 0.5 * J * t1 * t1
-    x1 = t1 * (v + t1 * (0.5 * a - J * t1 / 6.0))
-    tps = np.clip(tp, 0.0, None)
-    xp = tps * (v + tps * (0.5 * a - J * tps / 6.0))
+    x1 = t1 * (v + t1 * (half_a - J * t1 / 6.0))
+    tps = np.maximum(tp, 0.0)
+    xp = tps * (v + tps * (half_a - J * tps / 6.0))
     ramp = tp > t1  # still moving when the ramp ends
-    s = np.where(ramp, x1 + np.maximum(v1, 0.0) ** 2 / (2.0 * A), xp)
-    ds_v = np.where(ramp, t1 + np.maximum(v1, 0.0) / A, tps)
-    ds_a = np.where(ramp, 0.5 * t1 * t1 + np.maximum(v1, 0.0) / J * np.maximum(1.0 + a / A, 0.0), 0.5 * tps * tps)
+    v1_out = np.maximum(v1, 0.0)
+    s = np.where(ramp, x1 + v1_out**2 / (2.0 * A), xp)
+    ds_v = np.where(ramp, t1 + v1_out / A, tps)
+    ds_a = np.where(ramp, 0.5 * t1 * t1 + v1_out / J * np.maximum(1.0 + a / A, 0.0), 0.5 * tps * tps)
     # the joint never ends up further toward the limit than it is now: nothing to stop
     still = (tp <= 0.0) | (s <= 0.0)
     return np.where(still, 0.0, s), np.where(still, 0.0, ds_v), np.where(still, 0.0, ds_a)

@@ -117,25 +117,27 @@ def ramp_weights(control_dt: float, horizon: float) -> tuple[float, float, float
 
 
 def _stops(la: Lookahead, v: Array, a1: Array, a2: Array, control_dt: float) -> tuple[Array, Array, Array, Array]:
-    """Per active limited DoF, for the plant's accelerations ``a1`` over the period and ``a2`` at
-    the horizon: the displacement toward the near limit at the horizon plus the stopping
-    distance from there [rad], and that stopping distance's gradient in the speed and in the
-    acceleration there, and the distance left to the held limit now.
+    """Per active limited DoF, for the plants' accelerations ``a1`` over the period and ``a2`` at
+    the horizon (``(p, nv)``, a row per plant): the displacement toward the near limit at the
+    horizon plus the stopping distance from there [rad], and that stopping distance's gradient
+    in the speed and in the acceleration there (``(p, n_active)`` each), and the distance left
+    to the held limit now.
     """
     c1, c2, e1, e2 = ramp_weights(control_dt, la.horizon)
     act, sg = la.limited[la.active], la.sign[la.active]
-    xt = sg * (v[act] * la.horizon + c1 * a1[act] + c2 * a2[act])
-    vt = sg * (v[act] + e1 * a1[act] + e2 * a2[act])
-    s, s_v, s_a = stopping_distance(vt, sg * a2[act], la.deceleration[la.active], la.jerk[la.active])
+    xt = sg * (v[act] * la.horizon + c1 * a1[:, act] + c2 * a2[:, act])
+    vt = sg * (v[act] + e1 * a1[:, act] + e2 * a2[:, act])
+    s, s_v, s_a = stopping_distance(vt, sg * a2[:, act], la.deceleration[la.active], la.jerk[la.active])
     return xt + s, s_v, s_a, la.distance[la.active]
 
 
-def _plants(la: Lookahead) -> tuple[Array, tuple[float, ...]]:
-    """The free acceleration and the plants (multiples of the model's masses) the rows hold on."""
-    af = np.zeros(la.rate.size) if la.free is None else la.free
-    if not la.inertia_error or la.free is None:
-        return af, (1.0,)
-    return af, (1.0 - la.inertia_error, 1.0 + la.inertia_error)
+def _plants(la: Lookahead, a: Array) -> tuple[Array, tuple[float, ...]]:
+    """The accelerations ``(p, nv)`` of the plants the rows hold on, a row per plant, for the
+    model's acceleration ``a``, and those plants (multiples of the model's masses).
+    """
+    af = np.zeros(a.size) if la.free is None else la.free
+    plants = (1.0,) if not la.inertia_error or la.free is None else (1.0 - la.inertia_error, 1.0 + la.inertia_error)
+    return af + (a - af)[None, :] / np.array(plants)[:, None], plants
 
 
 def lookahead_rows(
@@ -154,12 +156,12 @@ def lookahead_rows(
     (:func:`lookahead_reach`). ``None`` where no row applies.
     """
     c1, c2, e1, e2 = ramp_weights(control_dt, la.horizon)
-    af, plants = _plants(la)
+    a, plants = _plants(la, a0)  # the plants' accelerations at the candidate
     act, sg = la.limited[la.active], la.sign[la.active]
+    stops, s_vs, s_as, d = _stops(la, v, a, a, control_dt)
     blocks: list[tuple[Array, Array, Array, NDArray[np.intp], Array]] = []
-    for h in plants:
-        a = af + (a0 - af) / h  # the plant's acceleration at the candidate
-        stop, s_v, s_a, d = _stops(la, v, a, a, control_dt)
+    for p, h in enumerate(plants):
+        stop, s_v, s_a = stops[p], s_vs[p], s_as[p]
         near = stop > BRAKING_WATCH * d
         k = np.flatnonzero(near if watched is None else near | watched[act])
         if k.size:
@@ -180,10 +182,7 @@ def lookahead_reach(la: Lookahead, v: Array, a1: Array, a2: Array, control_dt: f
     ramp's end (a solution of the filter's) take past ``BRAKING_WATCH`` of the distance left,
     on any plant within the inertia error: those get lookahead rows too.
     """
-    af, plants = _plants(la)
-    act = la.limited[la.active]
+    stop, _, _, d = _stops(la, v, _plants(la, a1)[0], _plants(la, a2)[0], control_dt)
     out = np.zeros(v.size, dtype=bool)
-    for h in plants:
-        stop, _, _, d = _stops(la, v, af + (a1 - af) / h, af + (a2 - af) / h, control_dt)
-        out[act[stop > BRAKING_WATCH * d]] = True
+    out[la.limited[la.active][(stop > BRAKING_WATCH * d).any(axis=0)]] = True
     return out
