@@ -737,13 +737,14 @@ def test_the_lookahead_reach_is_where_a_solution_takes_a_joint_past_the_watch(in
     """:func:`lookahead_reach` at random torque changes for this period and the ramp's end:
     a DoF is reached exactly where, on some plant within the inertia error, the fine
     integration of the ramp plus the rate-limited brake's stop passes ``BRAKING_WATCH`` of the
-    distance left; a DoF in ``watched`` gets rows wherever it is, with the same bound.
+    distance left; a DoF in ``watched`` gets rows wherever it is, with the same bound, marked
+    ``near`` where the candidate itself takes it past the watch.
     """
     from jointshield.shield.lookahead import lookahead_reach, lookahead_rows
     from jointshield.shield.parameters import BRAKING_WATCH
 
     rng = np.random.default_rng(31)
-    dt, seen = 1e-3, {True: 0, False: 0}
+    dt, seen, seen_near = 1e-3, {True: 0, False: 0}, {True: 0, False: 0}
     for _ in range(20):
         r, la, (q, v), tau, a0, minv = lookahead_at("panda", rng, inertia_error)
         scale = np.array(r.effort_limit)
@@ -753,9 +754,10 @@ def test_the_lookahead_reach_is_where_a_solution_takes_a_joint_past_the_watch(in
         for k in range(rows.bound.size):  # every active DoF, each plant, room or not
             room = la.distance[la.limited == rows.dof[k]][0]
             zero = np.zeros(r.nv)
-            assert rows.bound[k] == pytest.approx(
-                room - predicted_stop(la, v, a0, minv, scale, dt, zero, zero, k, rows), rel=1e-6, abs=1e-7
-            )
+            stop = predicted_stop(la, v, a0, minv, scale, dt, zero, zero, k, rows)
+            assert rows.bound[k] == pytest.approx(room - stop, rel=1e-6, abs=1e-7)
+            assert rows.near[k] == (stop > BRAKING_WATCH * room)  # the rows the candidate calls for
+            seen_near[bool(rows.near[k])] += 1
         plants = sorted(set(rows.plant.tolist()))
         assert rows.bound.size == len(plants) * int(la.active.sum())
         z1, z2 = rng.uniform(-0.05, 0.05, r.nv), rng.uniform(-0.5, 0.5, r.nv)
@@ -770,6 +772,7 @@ def test_the_lookahead_reach_is_where_a_solution_takes_a_joint_past_the_watch(in
             assert reach[i] == (max(stops) > BRAKING_WATCH * room)
             seen[bool(reach[i])] += 1
     assert seen[True] > 10 and seen[False] > 10
+    assert seen_near[True] > 10 and seen_near[False] > 10
 
 
 def test_slack_lookahead_rows_leave_the_filter_as_it_was() -> None:

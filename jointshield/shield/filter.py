@@ -252,9 +252,11 @@ def _ramped(
     """
     nv, n = v.size, free.size
     watched = np.zeros(nv, dtype=bool)
+    # every active DoF's rows at the candidate, once: each pass keeps those it calls for
+    every = lookahead_rows(la, v, a0, minv, free, scale, control_dt, np.ones(nv, dtype=bool))
     x: Array | None = None
     for _ in range(LOOKAHEAD_PASSES):
-        extra = lookahead_rows(la, v, a0, minv, free, scale, control_dt, watched)
+        extra = None if every is None else every.only(every.near | watched[every.dof])
         y = (
             _daqp(H, A, bu, bl)
             if extra is None

@@ -105,6 +105,16 @@ class LookaheadRows(NamedTuple):
     #: The DoF each row is about, and the plant (a multiple of the model's masses) it holds on.
     dof: NDArray[np.intp]
     plant: Array
+    #: Where the candidate itself takes the row's DoF past ``BRAKING_WATCH`` on that plant.
+    near: NDArray[np.bool_]
+
+    def only(self, keep: NDArray[np.bool_]) -> LookaheadRows | None:
+        """The rows where ``keep`` (per row), in their order; ``None`` where none is kept."""
+        if not keep.any():
+            return None
+        return LookaheadRows(
+            self.A[keep], self.bound[keep], self.unit[keep], self.dof[keep], self.plant[keep], self.near[keep]
+        )
 
 
 def ramp_weights(control_dt: float, horizon: float) -> tuple[float, float, float, float]:
@@ -159,7 +169,7 @@ def lookahead_rows(
     a, plants = _plants(la, a0)  # the plants' accelerations at the candidate
     act, sg = la.limited[la.active], la.sign[la.active]
     stops, s_vs, s_as, d = _stops(la, v, a, a, control_dt)
-    blocks: list[tuple[Array, Array, Array, NDArray[np.intp], Array]] = []
+    blocks: list[tuple[Array, Array, Array, NDArray[np.intp], Array, NDArray[np.bool_]]] = []
     for p, h in enumerate(plants):
         stop, s_v, s_a = stops[p], s_vs[p], s_as[p]
         near = stop > BRAKING_WATCH * d
@@ -171,7 +181,7 @@ def lookahead_rows(
             g1, g2 = g1 + (1.0 - kappa) * g2, kappa * g2
             unit = la.unit[la.active][k] * la.horizon
             rows = np.hstack([g1[:, free] * scale[free], g2 * scale])
-            blocks.append((rows, d[k] - stop[k], unit, act[k], np.full(k.size, h)))
+            blocks.append((rows, d[k] - stop[k], unit, act[k], np.full(k.size, h), near[k]))
     if not blocks:
         return None
     return LookaheadRows(*(np.concatenate(parts) for parts in zip(*blocks, strict=True)))
