@@ -814,6 +814,77 @@ def test_slack_lookahead_rows_leave_the_filter_as_it_was() -> None:
     assert compared > 20
 
 
+def soft_cost(x: np.ndarray, A: np.ndarray, weight: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The filter's cost of the torque change ``x`` per effort limit: its squared norm plus each
+    row's weighted squared violation of ``[lo, hi]``, or, for a row whose bounds cross, its squared
+    distance from their midpoint.
+    """
+    y = A @ x
+    crossed = lo > hi
+    miss = np.where(crossed, y - 0.5 * (lo + hi), np.maximum(lo - y, 0.0) + np.maximum(y - hi, 0.0))
+    return float(x @ x + weight @ (miss * miss))
+
+
+def test_a_row_whose_bounds_cross_is_held_at_their_midpoint_without_the_lookahead() -> None:
+    """A row whose bounds cross (a governor forbidding the deceleration its decay asks for) has no
+    slack that meets it: the filter holds it at the midpoint of its bounds and solves that problem
+    with DAQP, without the lookahead, whose rows bind here. Its torque is the minimiser of the soft
+    cost (each row's squared violations, a crossed row's distance from that midpoint) within the
+    box: no costlier than SciPy's L-BFGS-B on that cost, and as near its point as the cost's
+    strong convexity allows; and so is the bounded least squares the filter falls back on (at
+    SciPy's default tolerance it stopped 1 % above the minimum on one of these). Keeping the
+    lookahead there crossed xarm7 soak seed 100213 by 1.28 rad (docs/hardening.md section 8).
+    """
+    from scipy.optimize import minimize
+
+    from jointshield.shield.envelope import Rows
+    from jointshield.shield.filter import filter_torque, soft_rows_least_squares
+
+    rng = np.random.default_rng(41)
+    dt = 1e-3
+    for _ in range(20):
+        r, la, (q, v), tau, a0, minv = lookahead_at("panda", rng, 0.0)
+        scale = np.array(r.effort_limit)
+        lower, upper = tau - 0.5, tau + 0.5
+        vn = v + a0 * dt
+        unit = np.array(r.velocity_limit)
+        lo, hi = vn + rng.uniform(-0.02, 0.0, r.nv), vn + rng.uniform(0.0, 0.02, r.nv)
+        cross = rng.random(r.nv) < 0.4
+        cross[int(rng.integers(r.nv))] = True
+        step = rng.uniform(0.005, 0.03, r.nv)
+        lo, hi = np.where(cross, vn + step, lo), np.where(cross, vn - step + rng.uniform(-0.01, 0.01, r.nv), hi)
+        weight = 10.0 ** rng.uniform(3.0, 6.0, r.nv)
+        rows = Rows(np.arange(r.nv), lo, hi, weight, unit, 0)
+        near = with_distance(la, np.full(la.limited.size, 1e-3))  # every lookahead row binds
+        ahead = filter_torque(v, tau, a0, rows, minv, scale, lower, upper, dt, lookahead=near)
+        alone = filter_torque(v, tau, a0, rows, minv, scale, lower, upper, dt)
+        assert ahead.solver == alone.solver == "daqp"
+        np.testing.assert_array_equal(ahead.tau, alone.tau)
+        A = (dt / unit)[:, None] * minv * scale
+        bounds = (lo - vn) / unit, (hi - vn) / unit
+        box = (lower - tau) / scale, (upper - tau) / scale
+        ref = minimize(
+            soft_cost,
+            np.zeros(r.nv),
+            args=(A, weight, *bounds),
+            method="L-BFGS-B",
+            bounds=list(zip(*box, strict=True)),
+            options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 20000},
+        ).x
+        least = soft_cost(ref, A, weight, *bounds)
+        mid = 0.5 * (lo + hi)
+        pinned = (np.where(cross, mid, lo) - vn) / unit, (np.where(cross, mid, hi) - vn) / unit
+        bvls = soft_rows_least_squares(
+            A, weight, np.concatenate([box[0], pinned[0]]), np.concatenate([box[1], pinned[1]])
+        )
+        assert np.all(np.abs(ahead.tau - tau) <= 0.5 + 1e-9)
+        for x in ((ahead.tau - tau) / scale, bvls):
+            cost = soft_cost(x, A, weight, *bounds)
+            assert cost <= least * (1.0 + 1e-7) + 1e-12
+            # the cost is strongly convex (Hessian ≥ 2 I): the minimiser is within this of ``ref``
+            assert np.sum((x - ref) ** 2) <= max(least - cost, 0.0) + 1e-9
+
+
 @pytest.mark.parametrize(("cutoff", "dt"), [(100.0, 1e-3), (100.0, 4e-3), (30.0, 1e-3), (None, 1e-3)])
 def test_the_filter_lag_is_its_step_response_delay_rounded_up(cutoff: float | None, dt: float) -> None:
     """:meth:`Actuator.lag` against the mean delay of the filter's step response, summed."""
@@ -890,6 +961,8 @@ def test_told_the_filter_panda_keeps_its_speeds() -> None:
         ("xarm7", 103392),
         ("xarm7", 104133),
         ("xarm7", 109747),
+        ("xarm7", 100213),
+        ("xarm7", 100565),
     ],
 )
 def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: int) -> None:
@@ -904,7 +977,8 @@ def test_soak_rollouts_that_once_crossed_behind_the_clamp_hold(name: str, seed: 
     push as far as it can take back, (panda 106143, xarm7 107431) the filter looked a
     reversal time ahead, and (xarm7 103096, 103392, 104133 and 109747) the lookahead counted a
     planned torque change for what it does in the heaviest configuration and gave rows to the
-    joints the filter's solution takes toward their limits.
+    joints the filter's solution takes toward their limits; xarm7 100213 and 100565 crossed
+    where the filter kept the lookahead in a problem with a row whose bounds cross.
     """
     from jointshield.bench import soak
 

@@ -3,8 +3,12 @@ within the effort limits, whose next-step speeds stay inside the envelope.
 
 Variables: the torque change per effort limit :math:`\xi` and one slack per envelope row, in
 the row's speed unit, so the problem is well scaled on every robot. Each row is a soft
-constraint with its weight, so the problem always has a solution. It is solved with DAQP;
-where DAQP stops short, the same problem is solved as bounded least squares.
+constraint with its weight, so the problem always has a solution; a row whose bounds cross
+(``lo > hi``: the velocity governor forbidding the deceleration its decay asks for, or both bounds
+widened by the inertia error), which no slack meets, is held at their midpoint, where the sum of
+its two squared violations is least, and that problem is solved without the lookahead. It is
+solved with DAQP; where DAQP stops short, the same problem (without the lookahead) is solved as
+bounded least squares.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from numpy.typing import NDArray
 from .envelope import Rows
 from .lookahead import Lookahead, LookaheadRows, lookahead_reach, lookahead_rows
 from .parameters import (
+    BVLS_TOLERANCE,
     GATHER_HEADROOM,
     JERK_SHARE,
     LOOKAHEAD_PASSES,
@@ -64,7 +69,7 @@ def soft_rows_least_squares(A: Array, w: Array, bl: Array, bu: Array) -> Array:
     tight = hi - lo <= 1e-12 * np.maximum(1.0, np.abs(mid))
     lo = np.where(tight, mid - 1e-12 * np.maximum(1.0, np.abs(mid)), lo)
     hi = np.where(tight, mid + 1e-12 * np.maximum(1.0, np.abs(mid)), hi)
-    res = lsq_linear(M, np.zeros(n + r), bounds=(lo, hi), method="bvls")
+    res = lsq_linear(M, np.zeros(n + r), bounds=(lo, hi), method="bvls", tol=BVLS_TOLERANCE)
     return np.clip(np.asarray(res.x[:n], dtype=float), lo[:n], hi[:n])
 
 
@@ -193,7 +198,8 @@ def filter_torque(
     its own rows (:func:`own_first`, with ``recovery``) and the rest is solved over the other
     torques. With a ``lookahead`` whose rows apply, the problem also decides the torque the ramp
     after this period heads for, and keeps the state at its horizon within the rows of
-    :func:`~jointshield.shield.lookahead.lookahead_rows` (:func:`_ramped`).
+    :func:`~jointshield.shield.lookahead.lookahead_rows` (:func:`_ramped`). A row whose bounds
+    cross is held at their midpoint, and that problem is solved without the lookahead.
     """
     r = rows.dof.size
     dof, unit = rows.dof, rows.unit
@@ -211,10 +217,12 @@ def filter_torque(
     A[:, n:] = -np.eye(r)
     H = np.ones(n + r)
     H[n:] = rows.weight
-    bu = np.concatenate([(upper - tau0)[free] / sc, (rows.hi - vn) / unit])
-    bl = np.concatenate([(lower - tau0)[free] / sc, (rows.lo - vn) / unit])
+    crossed = rows.lo > rows.hi
+    mid = 0.5 * (rows.lo + rows.hi)
+    bu = np.concatenate([(upper - tau0)[free] / sc, (np.where(crossed, mid, rows.hi) - vn) / unit])
+    bl = np.concatenate([(lower - tau0)[free] / sc, (np.where(crossed, mid, rows.lo) - vn) / unit])
     solver: Literal["daqp", "bvls"] = "daqp"
-    if lookahead is None:
+    if lookahead is None or crossed.any():  # with the lookahead there, xarm7 soak seed 100213 crossed
         x = _daqp(H, A, bu, bl)
     else:
         x = _ramped(lookahead, v, a0, tau0, minv, scale, free, control_dt, A, H, bu, bl)

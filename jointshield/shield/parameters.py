@@ -35,6 +35,7 @@ __all__ = [
     "BAND_MIN_SHARE",
     "BAND_PERIODS",
     "BRAKING_WATCH",
+    "BVLS_TOLERANCE",
     "CONFIGURATION_JERK_SHARE",
     "DAMPING_RATE",
     "GATHER_HEADROOM",
@@ -119,6 +120,10 @@ UNREACHABLE_SHARE = 0.1
 #: recoveries behind their plan (the torque ramps up first), 4 let xarm7 cross again from a
 #: light configuration.
 GATHER_HEADROOM = 2.0
+#: Tolerance of the bounded least squares the filter falls back on (the filter's
+#: ``soft_rows_least_squares``): at SciPy's default, 1e-10, with row weights up to 10⁶ it stopped
+#: at a cost 1 % above the minimum, half a newton-metre from the solution on panda.
+BVLS_TOLERANCE = 1e-13
 #: Cost, per effort limit, of the lookahead's ramp heading away from the candidate torque,
 #: against 1 for this period's torque change.
 RAMP_END_WEIGHT = 0.1
