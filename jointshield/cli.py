@@ -30,6 +30,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .controllers import Controller
     from .robot import Robot
+    from .shield import Shield
     from .trajectory import Trajectory
 
 __all__ = [
@@ -186,7 +187,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_info(args: argparse.Namespace) -> int:
     from .robot import Robot
-    from .shield import Shield
+    from .shield import Shield, compiled
 
     robot = Robot.load(args.robot)
     print(f"{robot.name}: nq={robot.nq}, nv={robot.nv}, limited DoFs={int(robot.limited.sum())}")
@@ -228,7 +229,25 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(_table(headers, rows))
     if shield is not None:
         print(f"control_dt={shield.control_dt:g} s, barrier={shield.barrier!r}")
+        print(f"shield step: {_step_line(shield)}")
+    else:
+        print(f"shield step: {compiled.status()}")
     return 0
+
+
+def _step_line(shield: Shield) -> str:
+    """Which step the shield takes, and why where it is the Python one."""
+    from .shield import Shield, compiled
+
+    if shield.step == "compiled":
+        return compiled.status()
+    reason = compiled.unavailable_reason()
+    if reason is None:  # built, but this shield is outside what it covers
+        try:
+            Shield(shield.robot, control_dt=shield.control_dt, step="compiled")
+        except JointShieldError as exc:
+            reason = str(exc)
+    return f"python ({reason})"
 
 
 def _rest(args: Sequence[str]) -> list[str]:
@@ -498,6 +517,12 @@ def step_cost_parser() -> argparse.ArgumentParser:
     parser.add_argument("--robots", nargs="+", default=list(step_cost.DEFAULT_ROBOTS), help="robot names")
     parser.add_argument("--repeat", type=int, default=7, help="timeit rounds (best kept)")
     parser.add_argument("--number", type=int, default=None, help="calls per round (default automatic)")
+    parser.add_argument(
+        "--step",
+        choices=("both", "compiled", "python"),
+        default="both",
+        help="the shield's step to time (both: the compiled one where it is built, and the Python one)",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON records instead of a table")
     return parser
 

@@ -21,6 +21,7 @@ from .actuator import Actuator
 from .errors import ConfigurationError, InvalidInputError
 from .record import robot_record, shield_record
 from .robot import Robot
+from .shield import compiled
 from .trajectory import Trajectory
 from .validation import real_array, real_number
 
@@ -314,7 +315,9 @@ class Integrator:
     """The plant's forward dynamics over one control period: ``nsub`` steps of ``h`` [s] of
     :func:`pinocchio.aba`, by semi-implicit Euler (``integrator="euler"``) or ``"rk4"``, the
     torque held over the period. :func:`simulate` runs one per rollout;
-    :class:`~jointshield.hardware.SimulatedInterface` steps one period per command.
+    :class:`~jointshield.hardware.SimulatedInterface` steps one period per command. Where the
+    compiled extension is there (:mod:`jointshield.shield.compiled`), a semi-implicit Euler
+    period runs in one call of it, the same steps as the Python loop.
     """
 
     def __init__(self, plant: Robot, h: float, nsub: int, integrator: str) -> None:
@@ -328,6 +331,11 @@ class Integrator:
         self._limited = lim
         self._iq = plant.q_index[lim]
         self._lower, self._upper = plant.lower[lim], plant.upper[lim]
+        self._q_limited = [int(i) for i in self._iq]
+        rebuilt = compiled.rebuild(self.model) if compiled.available() and not self.rk4 else None
+        #: The plant rebuilt by the compiled extension, which runs a semi-implicit Euler period
+        #: in one call (:mod:`jointshield.shield.compiled`), or ``None``: the Python loop.
+        self.native = None if rebuilt is None or isinstance(rebuilt, str) else rebuilt
 
     def _limit_distance(self, q: Array) -> Array:
         """The limited DoFs' distances to their nearer limit (:meth:`Robot.limit_distance`)."""
@@ -341,10 +349,16 @@ class Integrator:
         """``(q, v, worst)`` after one period under ``tau``; ``worst`` the smallest distance to
         each limit over the period's steps (``(nv,)``).
         """
-        worst = self._limit_distance(q)
-        for _ in range(self.nsub):
-            q, v = self._rk4(q, v, tau) if self.rk4 else self._euler(q, v, tau)
-            worst = np.minimum(worst, self._limit_distance(q))
+        done = None
+        if self.native is not None:  # the same steps in one compiled call (None: a non-finite input)
+            done = self.native.euler_period(q, v, tau, self.h, self.nsub, self._q_limited, self._lower, self._upper)
+        if done is not None:
+            q, v, worst = done
+        else:
+            worst = self._limit_distance(q)
+            for _ in range(self.nsub):
+                q, v = self._rk4(q, v, tau) if self.rk4 else self._euler(q, v, tau)
+                worst = np.minimum(worst, self._limit_distance(q))
         out = np.full(self.robot.nv, np.inf)
         out[self._limited] = worst
         return q, v, out

@@ -313,9 +313,12 @@ def test_copied_filter_is_the_same_filter(robots, method: str) -> None:
 def test_step_cost_measures_a_free_and_an_in_band_state() -> None:
     robot = step_cost.load_bench_robot("panda")
     results = step_cost.measure(robot, repeat=1, number=1)
-    assert [(r.robot, r.nv, r.state) for r in results] == [("panda", 7, "free"), ("panda", 7, "band")]
+    assert [(r.robot, r.nv, r.state, r.step) for r in results] == [
+        ("panda", 7, "free", "python"),
+        ("panda", 7, "band", "python"),
+    ]
     table = step_cost.format_table(results).splitlines()
-    assert len(table) == 2 + len(results) and table[3].startswith("| panda | 7 | band |")
+    assert len(table) == 2 + len(results) and table[3].startswith("| panda | 7 | band | python |")
     with pytest.raises(js.ConfigurationError, match="repeat must be >= 1"):
         step_cost.measure(robot, repeat=0)
     with pytest.raises(js.UnknownRobotError, match="talos_reduced"):

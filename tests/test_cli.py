@@ -194,7 +194,13 @@ def test_tool_parsers_keep_their_defaults() -> None:
         None,
     )
     cost = cli.step_cost_parser().parse_args([])
-    assert (cost.robots, cost.repeat, cost.number, cost.json) == (["panda", "ur5", "talos_reduced"], 7, None, False)
+    assert (cost.robots, cost.repeat, cost.number, cost.step, cost.json) == (
+        ["panda", "ur5", "talos_reduced"],
+        7,
+        None,
+        "both",
+        False,
+    )
     bench = cli.bench_parser().parse_args([])
     assert (bench.quick, bench.out, bench.jobs, bench.task_timeout) == (False, Path("bench-results"), None, 120.0)
     view = cli.view_parser().parse_args(["a.npz"])

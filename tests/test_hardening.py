@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from urdfs import write_urdf
+from urdfs import loadable_arms, write_urdf
 
 import jointshield as js
 from jointshield import cli
@@ -591,19 +591,7 @@ def test_soak_fault_profiles() -> None:
 
 
 # ---------------------------------------------------------------------- every loadable arm
-def _loadable_arms() -> list[str]:
-    names = []
-    for name in js.EXAMPLE_ROBOTS:
-        try:
-            robot = js.Robot.load(name)
-        except js.JointShieldError:
-            continue  # so100: Pinocchio cannot lock its gripper (test_so100_lock_failure_is_a_load_error)
-        if robot.limited.any():  # double_pendulum has no limited joint
-            names.append(name)
-    return names
-
-
-ARMS = _loadable_arms()
+ARMS = loadable_arms()
 #: Arms whose URDF limits no 1 kHz torque loop can hold, with the measured reason.
 UNHOLDABLE = {
     "finger_edu": "placeholder limits: 1000 N·m on 5e-3 kg·m² change a speed by 200 rad/s per period",

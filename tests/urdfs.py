@@ -1,8 +1,12 @@
-"""Small URDFs written on the fly for the error and hardening tests."""
+"""The tests' robots: small URDFs written on the fly for the error and hardening tests, and the
+example arms that load.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import jointshield as js
 
 ONE_JOINT = """<?xml version="1.0"?>
 <robot name="one_joint">
@@ -30,3 +34,16 @@ def write_urdf(tmp_path: Path, kind: str = "revolute", lower: float = -1.0, uppe
     path = tmp_path / "one_joint.urdf"
     path.write_text(ONE_JOINT.format(kind=kind, limit=limit))
     return path
+
+
+def loadable_arms() -> list[str]:
+    """The example robots that load and have a limited joint, in :data:`jointshield.EXAMPLE_ROBOTS` order."""
+    names = []
+    for name in js.EXAMPLE_ROBOTS:
+        try:
+            robot = js.Robot.load(name)
+        except js.JointShieldError:
+            continue  # so100: Pinocchio cannot lock its gripper (test_so100_lock_failure_is_a_load_error)
+        if robot.limited.any():  # double_pendulum has no limited joint
+            names.append(name)
+    return names

@@ -1,9 +1,11 @@
 """Cost of one shield step against one bare :func:`pinocchio.aba` on the same robot and state.
 
-Run ``python -m jointshield.bench.step_cost [--robots panda ur5 talos_reduced] [--repeat N]``.
-Both are timed in this process with :mod:`timeit` (best of ``repeat`` rounds), for a state away
-from the limits (the shield's transparent path) and a state with every limited joint inside its
-band (the barrier's one-ABA fast path).
+Run ``python -m jointshield.bench.step_cost [--robots panda ur5 talos_reduced] [--repeat N]
+[--step both|compiled|python]``. Both are timed in this process with :mod:`timeit` (best of
+``repeat`` rounds), for a state away from the limits (the shield's transparent path) and a state
+with every limited joint inside its band (the barrier's one-ABA fast path), for the compiled step
+and the Python step (:mod:`jointshield.shield.compiled`; ``both``, the default, times each one
+that is there).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import pinocchio as pin
 
 from ..errors import ConfigurationError
 from ..robot import EXAMPLE_ROBOTS, Robot, example_robot_data_dir
-from ..shield import Shield
+from ..shield import Shield, compiled
 
 __all__ = ["StepCost", "load_bench_robot", "main", "measure"]
 
@@ -41,6 +43,8 @@ class StepCost:
         Velocity size.
     state:
         ``"free"`` (every joint outside its band) or ``"band"`` (every limited joint in its band).
+    step:
+        The shield's step: ``"compiled"`` or ``"python"``.
     aba_us:
         Best time of one :func:`pinocchio.aba` [µs].
     shield_us:
@@ -50,6 +54,7 @@ class StepCost:
     robot: str
     nv: int
     state: str
+    step: str
     aba_us: float
     shield_us: float
 
@@ -89,7 +94,9 @@ def _states(
     return {"free": (free, v, tau), "band": (inside, v, tau)}
 
 
-def measure(robot: Robot, repeat: int = 7, number: int | None = None, seed: int = 0) -> list[StepCost]:
+def measure(
+    robot: Robot, repeat: int = 7, number: int | None = None, seed: int = 0, step: str = "python"
+) -> list[StepCost]:
     """Time :meth:`Shield.torque` and a bare :func:`pinocchio.aba` at a free and an in-band state.
 
     Parameters
@@ -102,10 +109,13 @@ def measure(robot: Robot, repeat: int = 7, number: int | None = None, seed: int 
         Calls per round (default: chosen so that a round lasts about 0.05 s).
     seed:
         Seed of the free state.
+    step:
+        The shield's step, ``"compiled"`` or ``"python"`` (:class:`~jointshield.Shield`'s
+        ``step``).
     """
     if repeat < 1:
         raise ConfigurationError(f"repeat must be >= 1; got {repeat!r}")
-    shield = Shield(robot)
+    shield = Shield(robot, step=step)  # type: ignore[arg-type]
     model = robot.model
     data = model.createData()
     out = []
@@ -116,26 +126,28 @@ def measure(robot: Robot, repeat: int = 7, number: int | None = None, seed: int 
         def aba(q: np.ndarray = q, v: np.ndarray = v, tau: np.ndarray = tau) -> None:
             pin.aba(model, data, q, v, tau)
 
-        def step(q: np.ndarray = q, v: np.ndarray = v, tau: np.ndarray = tau) -> None:
+        def shielded(q: np.ndarray = q, v: np.ndarray = v, tau: np.ndarray = tau) -> None:
             shield.torque(q, v, tau)
 
         times = []
-        for fn in (aba, step):
+        for fn in (aba, shielded):
             timer = timeit.Timer(fn)
             n = number if number is not None else max(1, timer.autorange()[0] // 4)
             times.append(min(timer.repeat(repeat=repeat, number=n)) / n * 1e6)
-        out.append(StepCost(robot.name, robot.nv, state, times[0], times[1]))
+        out.append(StepCost(robot.name, robot.nv, state, shield.step, times[0], times[1]))
     return out
 
 
 def format_table(results: Sequence[StepCost]) -> str:
     """Format the results as a Markdown table."""
     lines = [
-        "| robot | nv | state | aba [µs] | shield.torque [µs] | ratio |",
-        "|---|---:|---|---:|---:|---:|",
+        "| robot | nv | state | step | aba [µs] | shield.torque [µs] | ratio |",
+        "|---|---:|---|---|---:|---:|---:|",
     ]
     for r in results:
-        lines.append(f"| {r.robot} | {r.nv} | {r.state} | {r.aba_us:.2f} | {r.shield_us:.2f} | {r.ratio:.1f} |")
+        lines.append(
+            f"| {r.robot} | {r.nv} | {r.state} | {r.step} | {r.aba_us:.2f} | {r.shield_us:.2f} | {r.ratio:.1f} |"
+        )
     return "\n".join(lines)
 
 
@@ -144,9 +156,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ..cli import step_cost_parser
 
     args = step_cost_parser().parse_args(None if argv is None else list(argv))
+    steps = ["compiled", "python"] if args.step == "both" else [args.step]
+    if args.step == "both" and not compiled.available():
+        steps = ["python"]
     results: list[StepCost] = []
     for name in args.robots:
-        results += measure(load_bench_robot(name), repeat=args.repeat, number=args.number)
+        robot = load_bench_robot(name)
+        for step in steps:
+            results += measure(robot, repeat=args.repeat, number=args.number, step=step)
     if args.json:
         import json
 

@@ -43,8 +43,10 @@ class Filtered(NamedTuple):
     tau: Array
     #: The model's acceleration under it [rad/s²], ``(nv,)``.
     a: Array
-    #: Which solver gave it: ``"daqp"``, or ``"bvls"`` for the bounded least-squares fallback.
-    solver: Literal["daqp", "bvls"]
+    #: Which solver gave it: ``"daqp"``; ``"daqp-without-lookahead"`` where DAQP stopped short
+    #: on a problem with the lookahead's rows and the last one it solved (or the problem without
+    #: them) gave it; or ``"bvls"`` for the bounded least-squares fallback.
+    solver: Literal["daqp", "daqp-without-lookahead", "bvls"]
 
 
 def soft_rows_least_squares(A: Array, w: Array, bl: Array, bu: Array) -> Array:
@@ -221,11 +223,12 @@ def filter_torque(
     mid = 0.5 * (rows.lo + rows.hi)
     bu = np.concatenate([(upper - tau0)[free] / sc, (np.where(crossed, mid, rows.hi) - vn) / unit])
     bl = np.concatenate([(lower - tau0)[free] / sc, (np.where(crossed, mid, rows.lo) - vn) / unit])
-    solver: Literal["daqp", "bvls"] = "daqp"
+    solver: Literal["daqp", "daqp-without-lookahead", "bvls"] = "daqp"
     if lookahead is None or crossed.any():  # with the lookahead there, xarm7 soak seed 100213 crossed
         x = _daqp(H, A, bu, bl)
     else:
-        x = _ramped(lookahead, v, a0, tau0, minv, scale, free, control_dt, A, H, bu, bl)
+        x, short = _ramped(lookahead, v, a0, tau0, minv, scale, free, control_dt, A, H, bu, bl)
+        solver = "daqp-without-lookahead" if short else "daqp"
     if x is None:
         x = soft_rows_least_squares(A[:, :n], rows.weight, bl, bu)
         solver = "bvls"
@@ -247,7 +250,7 @@ def _ramped(
     H: Array,
     bu: Array,
     bl: Array,
-) -> Array | None:
+) -> tuple[Array | None, bool]:
     r"""The filter's problem (``A``, ``H``, ``bu``, ``bl`` over this period's free torques and one
     slack per row) with the lookahead: the torque :math:`\tau_2` the ramp heads for, per effort
     limit within the effort limits and :math:`R\,(T - \Delta t)` of this period's torque, at
@@ -256,13 +259,15 @@ def _ramped(
     takes a joint without rows past ``BRAKING_WATCH`` (:func:`lookahead_reach`), the problem is
     solved again with that joint's rows too, ``LOOKAHEAD_PASSES`` problems at most. Returns the
     last solution's torques; where DAQP stops short on the first problem with rows, the
-    solution of the problem without them; ``None`` where DAQP stops short on that.
+    solution of the problem without them; ``None`` where DAQP stops short on that. The flag says
+    whether DAQP stopped short on a problem with rows.
     """
     nv, n = v.size, free.size
     watched = np.zeros(nv, dtype=bool)
     # every active DoF's rows at the candidate, once: each pass keeps those it calls for
     every = lookahead_rows(la, v, a0, minv, free, scale, control_dt, np.ones(nv, dtype=bool))
     x: Array | None = None
+    short = False
     for _ in range(LOOKAHEAD_PASSES):
         extra = None if every is None else every.only(every.near | watched[every.dof])
         y = (
@@ -271,6 +276,7 @@ def _ramped(
             else _with_rows(la, extra, tau0, scale, free, control_dt, (A, H, bu, bl))
         )
         if y is None:
+            short = extra is not None
             if x is None and extra is not None:  # the problem with rows stopped short: without them
                 x = _daqp(H, A, bu, bl)
             break
@@ -284,7 +290,7 @@ def _ramped(
         if not (reach & ~watched).any():
             break
         watched |= reach
-    return None if x is None else x[:n]
+    return (None if x is None else x[:n]), short
 
 
 def _daqp(H: Array, A: Array, bu: Array, bl: Array) -> Array | None:

@@ -37,7 +37,7 @@ shield is sized from), ``terms`` (the barrier maps), ``dynamics`` (the two close
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple, cast
 
 import numpy as np
 import pinocchio as pin
@@ -48,6 +48,7 @@ from ..barriers import Banded, Barrier
 from ..errors import ConfigurationError, InvalidInputError, LimitsError, OutsideLimitsError
 from ..robot import Robot
 from ..validation import flag, real_array, real_number, torque_rates, vector, whole_number
+from . import compiled
 from .dynamics import ClosedLoop
 from .envelope import Envelope, GatherRate, RateLimitedBrake
 from .filter import Recovery, filter_torque
@@ -58,6 +59,13 @@ Array = NDArray[np.float64]
 Controller = Callable[[float, Array, Array], ArrayLike]
 
 __all__ = ["Controller", "RateBox", "Shield", "ShieldedController"]
+
+
+#: The options fixed at construction (the compiled step holds a copy of what they decide).
+_OPTIONS = frozenset(
+    {"clip", "control_dt", "filter_cutoff", "filter_gain", "gain", "govern_velocity", "gravity", "outside",
+     "torque_rate"}
+)  # fmt: skip
 
 
 class RateBox(NamedTuple):
@@ -245,6 +253,18 @@ class Shield:
         Number of random configurations used to bound inertia and gravity.
     seed:
         Seed of those samples.
+    step:
+        Which implementation of :meth:`torque` runs: ``"auto"`` (default) the compiled step
+        where it is built and covers this shield (:mod:`jointshield.shield.compiled`: a banded
+        barrier and 1-DoF revolute or prismatic joints; ``JOINTSHIELD_STEP=python`` in the
+        environment switches it off), else the Python step; ``"compiled"`` the compiled step or a
+        :class:`~jointshield.errors.ConfigurationError` saying why it cannot; ``"python"`` the
+        Python step, the reference. Both return the same torques to rounding, except where DAQP,
+        the Python step's solver, stops short on a problem that eiquadprog, the compiled one's,
+        solves (:attr:`step_counts`). :attr:`step` says which one this shield took.
+
+    The options are fixed at construction: setting one of them afterwards raises
+    :class:`AttributeError` (build a new shield instead).
     """
 
     def __init__(
@@ -268,7 +288,11 @@ class Shield:
         gravity: Literal["included", "robot"] = "included",
         samples: int = 256,
         seed: int = 0,
+        step: Literal["auto", "compiled", "python"] = "auto",
     ) -> None:
+        self._native: Any = None
+        self._history: Array | None = None
+        self._counts = {"compiled": 0, "python": 0, "filtered": 0, "stopped_short": 0}
         dt, k, kb, e = _check_options(robot, barrier, band, control_dt, gain, band_factor, inertia_error, outside)
         if gravity not in ("included", "robot"):
             raise ConfigurationError(f"gravity must be 'included' or 'robot'; got {gravity!r}")
@@ -327,7 +351,108 @@ class Shield:
         #: The filter's gain per period (1 without one): it passes on ``y + filter_gain (u − y)``
         #: for a command ``u``, ``y`` the torque it passed on before.
         self.filter_gain = low_pass_gain(self.filter_cutoff, dt)
-        self._last: Array | None = None
+        self._last = None
+        self._native = self._compiled(step)
+        #: Which implementation of :meth:`torque` this shield runs: ``"compiled"`` or ``"python"``.
+        self.step: Literal["compiled", "python"] = "python" if self._native is None else "compiled"
+        self._fixed = True
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if name in _OPTIONS and getattr(self, "_fixed", False):
+            raise AttributeError(f"Shield.{name} is fixed at construction; build a new Shield with {name}={value!r}")
+        object.__setattr__(self, name, value)
+
+    @property
+    def step_counts(self) -> dict[str, int]:
+        """How many :meth:`torque` calls returned a torque so far: ``"compiled"`` from the compiled
+        step, ``"python"`` from the Python step (on a compiled shield, the calls it hands on:
+        input the Python step converts, ``outside="raise"`` past a limit, a quadratic program
+        eiquadprog stopped short on); ``"filtered"`` of both, those the filter decided; and
+        ``"stopped_short"`` of the Python ones, those where DAQP stopped short on a problem (then
+        the filter solves without the lookahead, or by bounded least squares).
+        """
+        counts = dict(self._counts)
+        n = self._native
+        if n is not None:
+            counts["compiled"] = int(n.answered)
+            counts["filtered"] += int(n.filtered)
+        return counts
+
+    @property
+    def _last(self) -> Array | None:
+        """The torque history: the compiled step's when it runs, else the shield's own."""
+        return self._history if self._native is None else self._native.last
+
+    @_last.setter
+    def _last(self, value: Array | None) -> None:
+        if self._native is None:
+            self._history = value
+        else:
+            self._native.last = value
+
+    def _compiled(self, step: object) -> Any:
+        """The compiled step for this shield, or ``None`` for the Python step (``step``
+        ``"auto"``, ``"compiled"`` or ``"python"``).
+        """
+        if step not in ("auto", "compiled", "python"):
+            raise ConfigurationError(f"step must be 'auto', 'compiled' or 'python'; got {step!r}")
+        if step == "python":
+            return None
+        model = self.dynamics.model
+        # an explicit step="compiled" overrides JOINTSHIELD_STEP=python, not a missing extension
+        reason = compiled.unavailable_reason() if step == "auto" or compiled.native is None else None
+        if reason is None and not self.terms.banded:
+            reason = f"the compiled step implements the Banded barrier only, not {type(self.barrier).__name__}"
+        rebuilt = None if reason is not None else compiled.rebuild(model)
+        if isinstance(rebuilt, str):
+            reason = rebuilt
+        if reason is not None:
+            if step == "compiled":
+                raise ConfigurationError(f"step='compiled' is not available for this shield: {reason}")
+            return None
+        return compiled.make_step(rebuilt, self._native_config())
+
+    def _native_config(self) -> dict[str, Any]:
+        """What the compiled step mirrors of this shield (see ``cpp/step.hpp``)."""
+        env, terms, nv = self.envelope, self.terms, self.robot.nv
+        brake = env.rate_limited
+        return {
+            "nq": self.robot.nq,
+            "nv": nv,
+            "limited": [int(i) for i in self._iv],
+            "q_limited": [int(i) for i in self._iq],
+            "effort": self._effort,
+            "clip": self.clip,
+            "rate_limited": self._step is not None,
+            "rate_step": np.zeros(nv) if self._step is None else self._step,
+            "filter_gain": float(self.filter_gain),
+            "gravity_from_robot": self.gravity == "robot",
+            "outside_raise": self.outside == "raise",
+            "margin": self._margin,
+            "center": terms.center,
+            "inner": terms.inner,
+            "band": terms.band,
+            "strength": terms.strength,
+            "damping": self._damp,
+            "inertia": self._m_ref,
+            "brake_acceleration": self._a_brake,
+            "inertia_error": float(self._inertia_error),
+            "envelope_inertia_error": float(env.inertia_error),
+            "reference_speed": env.reference_speed,
+            "recovery_speed": env.recovery_speed,
+            "recovery_ramp": env.recovery_ramp,
+            "speed_limit": env.speed_limit,
+            "velocity_rows": [int(i) for i in env.velocity_rows],
+            "control_dt": float(self.control_dt),
+            "govern_velocity": self.govern_velocity,
+            "brake_deceleration": np.zeros(self._iv.size) if brake is None else brake.deceleration,
+            "brake_jerk": np.zeros(nv) if brake is None else brake.jerk,
+            "halfrange": terms.halfrange if brake is None else brake.halfrange,
+            "acceleration_bound": self._a_bound,
+            "scale": self._scale,
+            "recovery_rate": self.parameters.torque_rate,
+            "horizon": float(self._horizon) if self.torque_rate is not None else 0.0,
+        }
 
     def _setup(self, barrier: Barrier | None, inertia_error: float) -> None:
         """The per-step parts, from :attr:`parameters` on the limited DoFs."""
@@ -463,6 +588,11 @@ class Shield:
         the interface's filter turns into such a torque (``applied`` is the filter's output),
         and ``tau_nominal`` itself wherever the filtered nominal needs no shielding.
         """
+        native = self._native
+        if native is not None:  # the compiled step, or None where this call needs the Python one
+            out = native.torque(q, v, tau_nominal, applied)
+            if out is not None:
+                return cast(Array, out)
         qa, va, command, offset = self._inputs(q, v, tau_nominal)
         box = self._rate_box(offset, applied)
         ta = self._filtered(command, offset)
@@ -473,9 +603,11 @@ class Shield:
         if self.terms.banded and sig.max() <= 0.0:
             tau = self._transparent(qa, va, ta, box, free, minv)
             if tau is not None and self.filter_gain != 1.0 and np.array_equal(tau, ta):
+                self._counts["python"] += 1
                 return self._sent(tau, offset, command)  # the nominal command itself gives it
         if tau is None:
-            tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box, free=free, minv=minv)[0]
+            tau = self._shielded(qa, va, ta, dense=False, sig=sig, box=box, free=free, minv=minv, count=True)[0]
+        self._counts["python"] += 1
         return self._sent(tau, offset)
 
     def torque_dense(
@@ -611,11 +743,13 @@ class Shield:
         box: RateBox | None = None,
         free: Array | None = None,
         minv: Array | None = None,
+        count: bool = False,
     ) -> tuple[Array, Array]:
         """The whole step: input forces, the complete closed loop, and, when its torque leaves
         the effort limits or the rate ``box``, or its next-step speeds leave the envelope, the
         filter. Returns ``(tau, a)``. ``free`` is :meth:`_free` and ``minv`` :math:`M^{-1}`
-        when already computed.
+        when already computed; with ``count``, a filter call and its solver go into
+        :attr:`step_counts`.
         """
         iv, ql = self._iv, q[self._iq]
         sig = self.terms.depth(ql) if sig is None else sig
@@ -647,9 +781,12 @@ class Shield:
             ahead = None
             if jerk is not None and self.torque_rate is not None and self._horizon > self.control_dt:
                 ahead = self.envelope.lookahead(ql, sig, jerk, minv, free, self.torque_rate, self._box, self._horizon)
-            tau_out, a, _ = filter_torque(
+            tau_out, a, solver = filter_torque(
                 v, tau_out, a, rows, minv, self._scale, lower, upper, self.control_dt, box is not None, recovery, ahead
             )
+            if count:
+                self._counts["filtered"] += 1
+                self._counts["stopped_short"] += solver != "daqp"
         if box is not None:
             np.minimum(np.maximum(tau_out, lower, out=tau_out), upper, out=tau_out)
         elif self.clip:
