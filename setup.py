@@ -32,6 +32,8 @@ SOURCES = [
 ]
 # the definitions Pinocchio's CMake package gives its users (its joint variant has 25 types)
 DEFINES = [
+    # Pinocchio's debug assertions abort the process (a plant that diverges trips them)
+    ("NDEBUG", None),
     ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
     ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
     ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
@@ -70,6 +72,7 @@ class OptionalBuildExt(build_ext):
 
 
 def extensions() -> list:
+    """The compiled step's extension, or none where it is switched off or cannot be built."""
     if Pybind11Extension is None or os.environ.get("JOINTSHIELD_BUILD_NATIVE", "1").strip() == "0":
         return []
     ParallelCompile("JOINTSHIELD_BUILD_JOBS", default=2).install()

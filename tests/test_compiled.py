@@ -250,6 +250,7 @@ def test_input_the_python_step_converts_or_rejects_is_handed_to_it() -> None:
 
 @needs_native
 def test_copies_keep_their_own_history() -> None:
+    # deep and shallow copies each carry the compiled step's torque history of their own
     robot = js.Robot.load("panda")
     shield = js.Shield(robot, torque_rate=1000.0)
     q, v = robot.neutral(), np.zeros(robot.nv)
@@ -261,9 +262,11 @@ def test_copies_keep_their_own_history() -> None:
     b = twin.torque(q, v, g + 50.0)
     np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(a - g, 1.0)  # one period's reach: 1000 N·m/s · 1 ms
+    shallow = copy.copy(shield)
     shield.torque(q, v, g + 50.0)  # only the original moves on
     np.testing.assert_allclose(shield.last_torque - g, 2.0)
     np.testing.assert_allclose(twin.last_torque - g, 1.0)
+    np.testing.assert_allclose(shallow.last_torque - g, 1.0)
 
 
 def test_the_step_option() -> None:
@@ -313,3 +316,11 @@ def test_the_compiled_plant_period_is_the_python_loop(name: str) -> None:
     # a non-finite input goes to the Python loop, which hands it on
     bad = np.full(robot.nv, np.nan)
     assert np.isnan(fast.period(robot.neutral(), bad, np.zeros(robot.nv))[1]).all()
+    # a torque that blows the state up gives a non-finite state, as the Python loop does
+    # (Pinocchio's debug assertions, which would abort the process, are compiled out)
+    huge = np.full(robot.nv, 1e300)
+    got, want = (
+        fast.period(robot.neutral(), np.zeros(robot.nv), huge),
+        slow.period(robot.neutral(), np.zeros(robot.nv), huge),
+    )
+    assert not np.all(np.isfinite(got[1])) and not np.all(np.isfinite(want[1]))

@@ -31,11 +31,14 @@ a linear solve) that the fast path is tested against.
 
 This module validates and orchestrates; the parts live beside it: ``parameters`` (what the
 shield is sized from), ``terms`` (the barrier maps), ``dynamics`` (the two closed-loop paths),
-``envelope`` (the speed bounds) and ``filter`` (the quadratic program and its fallback).
+``envelope`` (the speed bounds) and ``filter`` (the quadratic program and its fallback). Where
+the extension is built, :meth:`Shield.torque` runs the same step compiled (``compiled``, the C++
+in ``cpp/``), and this Python step is the reference it is tested against.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from typing import Any, Literal, NamedTuple, cast
 
@@ -64,7 +67,7 @@ __all__ = ["Controller", "RateBox", "Shield", "ShieldedController"]
 #: The options fixed at construction (the compiled step holds a copy of what they decide).
 _OPTIONS = frozenset(
     {"clip", "control_dt", "filter_cutoff", "filter_gain", "gain", "govern_velocity", "gravity", "outside",
-     "torque_rate"}
+     "step", "torque_rate"}
 )  # fmt: skip
 
 
@@ -356,6 +359,15 @@ class Shield:
         #: Which implementation of :meth:`torque` this shield runs: ``"compiled"`` or ``"python"``.
         self.step: Literal["compiled", "python"] = "python" if self._native is None else "compiled"
         self._fixed = True
+
+    def __copy__(self) -> Shield:
+        """A shallow copy with its own torque history and counts (the compiled step copied)."""
+        out = object.__new__(type(self))
+        out.__dict__.update(self.__dict__)
+        out.__dict__["_counts"] = dict(self._counts)
+        if self._native is not None:
+            out.__dict__["_native"] = copy.copy(self._native)
+        return out
 
     def __setattr__(self, name: str, value: object) -> None:
         if name in _OPTIONS and getattr(self, "_fixed", False):

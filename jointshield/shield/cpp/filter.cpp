@@ -11,18 +11,6 @@ namespace jointshield {
 
 using namespace kernels;  // NOLINT
 
-namespace {
-
-// lookahead.LookaheadRows
-struct LookaheadRows {
-  Mat A;  // rows over ((tau1 - tau0)[free], tau2 - tau0) per effort limit
-  Vec bound, unit;
-  std::vector<int> dof;
-  std::vector<char> near;
-};
-
-}  // namespace
-
 bool solve_qp(const Vec& H, const Mat& A, const Vec& bu, const Vec& bl, int bounded, Vec& x) {
   // In y = sqrt(H) x the cost is |y|^2, and each constraint row is scaled to unit length:
   // eiquadprog's stopping test scales with the Hessian's trace and the constraints' size, so
@@ -79,8 +67,7 @@ bool solve_qp(const Vec& H, const Mat& A, const Vec& bu, const Vec& bl, int boun
 
 // lookahead._stops for one plant: per limited DoF (0 where not active) the displacement toward
 // the near limit at the horizon plus the stopping distance from there, and its gradient.
-void Step::lookahead_stops(const double* v, const Vec& a1, const Vec& a2, double /*h*/, Vec& stop, Vec& s_v,
-                           Vec& s_a) const {
+void Step::lookahead_stops(const double* v, const Vec& a1, const Vec& a2, Vec& stop, Vec& s_v, Vec& s_a) const {
   const double dt = c_.control_dt, T = c_.horizon, s = T - dt;
   const double c1 = 0.5 * dt * dt + dt * s + s * s / 3.0, c2 = s * s / 6.0, e1 = dt + 0.5 * s, e2 = 0.5 * s;
   stop.setZero(nl_);
@@ -236,14 +223,16 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
                                                        : std::vector<double>{1.0};
   const Vec af = has_free_ ? free_ : Vec::Zero(nv);
   auto plant = [&](const Vec& a, double h) -> Vec { return af + (a - af) / h; };
-  // every active DoF's rows at the candidate, once (lookahead_rows with every DoF watched)
-  LookaheadRows every;
+  // lookahead.lookahead_rows: every active DoF's rows at the candidate, once (every DoF
+  // watched), over ((tau1 - tau0)[free], tau2 - tau0) per effort limit
   std::vector<Eigen::RowVectorXd> rows;
   std::vector<double> bound, unit;
+  std::vector<int> row_dof;
+  std::vector<char> near;
   Vec stop, s_v, s_a;
   for (double h : plants) {
     const Vec ap = plant(a0, h);
-    lookahead_stops(v, ap, ap, h, stop, s_v, s_a);
+    lookahead_stops(v, ap, ap, stop, s_v, s_a);
     for (int k = 0; k < nl_; ++k) {
       if (!(sig_[k] < SIGMA_MAX)) continue;
       const int i = c_.limited[k];
@@ -258,14 +247,14 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
       rows.push_back(row);
       bound.push_back(lk_d_[k] - stop[k]);
       unit.push_back(c_.reference_speed[k] * T);
-      every.dof.push_back(i);
-      every.near.push_back(stop[k] > BRAKING_WATCH * lk_d_[k]);
+      row_dof.push_back(i);
+      near.push_back(stop[k] > BRAKING_WATCH * lk_d_[k]);
     }
   }
   auto reach = [&](const Vec& a1, const Vec& a2, std::vector<char>& out) {  // lookahead.lookahead_reach
     out.assign(nv, 0);
     for (double h : plants) {
-      lookahead_stops(v, plant(a1, h), plant(a2, h), h, stop, s_v, s_a);
+      lookahead_stops(v, plant(a1, h), plant(a2, h), stop, s_v, s_a);
       for (int k = 0; k < nl_; ++k) {
         if (sig_[k] < SIGMA_MAX && stop[k] > BRAKING_WATCH * lk_d_[k]) out[c_.limited[k]] = 1;
       }
@@ -276,8 +265,8 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
   Vec y;
   for (int pass = 0; pass < LOOKAHEAD_PASSES; ++pass) {
     std::vector<int> keep;
-    for (std::size_t q = 0; q < every.dof.size(); ++q) {
-      if (every.near[q] || watched[every.dof[q]]) keep.push_back(static_cast<int>(q));
+    for (std::size_t q = 0; q < row_dof.size(); ++q) {
+      if (near[q] || watched[row_dof[q]]) keep.push_back(static_cast<int>(q));
     }
     const int r2 = static_cast<int>(keep.size());
     bool ok;
@@ -326,7 +315,7 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
     Vec end = dtau;
     if (r2 > 0) {
       for (int i = 0; i < nv; ++i) end[i] = c_.scale[i] * y[n + i];
-      for (int w : keep) watched[every.dof[w]] = 1;
+      for (int w : keep) watched[row_dof[w]] = 1;
     }
     reach(a0 + minv_ * dtau, a0 + minv_ * end, reached);
     bool more = false;

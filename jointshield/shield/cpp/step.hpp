@@ -87,7 +87,6 @@ class Step {
   // How many of the answered calls the filter decided.
   long filtered = 0;
 
-  Dynamics& dynamics() { return dyn_; }
   const Config& config() const { return c_; }
 
  private:
@@ -105,7 +104,7 @@ class Step {
   void own_first(const Vec& vn, Vec& tau0, std::vector<char>& fixed);
   bool ramped(const double* v, const Vec& a0, const Vec& tau0, const std::vector<int>& free, const Mat& A,
               const Vec& H, const Vec& bu, const Vec& bl, Vec& x);
-  void lookahead_stops(const double* v, const Vec& a1, const Vec& a2, double h, Vec& stop, Vec& s_v, Vec& s_a) const;
+  void lookahead_stops(const double* v, const Vec& a1, const Vec& a2, Vec& stop, Vec& s_v, Vec& s_a) const;
 
   Config c_;
   Dynamics dyn_;
