@@ -13,6 +13,7 @@ from __future__ import annotations
 import timeit
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -95,7 +96,11 @@ def _states(
 
 
 def measure(
-    robot: Robot, repeat: int = 7, number: int | None = None, seed: int = 0, step: str = "python"
+    robot: Robot,
+    repeat: int = 7,
+    number: int | None = None,
+    seed: int = 0,
+    step: Literal["compiled", "python"] = "python",
 ) -> list[StepCost]:
     """Time :meth:`Shield.torque` and a bare :func:`pinocchio.aba` at a free and an in-band state.
 
@@ -115,7 +120,7 @@ def measure(
     """
     if repeat < 1:
         raise ConfigurationError(f"repeat must be >= 1; got {repeat!r}")
-    shield = Shield(robot, step=step)  # type: ignore[arg-type]
+    shield = Shield(robot, step=step)
     model = robot.model
     data = model.createData()
     out = []
@@ -156,7 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ..cli import step_cost_parser
 
     args = step_cost_parser().parse_args(None if argv is None else list(argv))
-    steps = ["compiled", "python"] if args.step == "both" else [args.step]
+    steps: list[Literal["compiled", "python"]] = ["compiled", "python"] if args.step == "both" else [args.step]
     if args.step == "both" and not compiled.available():
         steps = ["python"]
     results: list[StepCost] = []

@@ -80,7 +80,7 @@ void Step::lookahead_stops(const double* v, const Vec& a1, const Vec& a2, Vec& s
     const double xt = sg * (v[i] * T + c1 * a1[i] + c2 * a2[i]);
     const double vt = sg * (v[i] + e1 * a1[i] + e2 * a2[i]);
     double sd, dv, da;
-    stopping_distance(vt, sg * a2[i], c_.brake_deceleration[k], jerk_[k], sd, dv, da);
+    stopping_distance(vt, sg * a2[i], c_.brake_acceleration[k], jerk_[k], sd, dv, da);
     stop[k] = xt + sd;
     s_v[k] = dv;
     s_a[k] = da;
@@ -142,12 +142,12 @@ bool Step::filter(const double* q, const double* v) {
   for (int j = 0; j < n; ++j) {
     const int i = free[j];
     H[j] = 1.0;
-    bu[j] = (upper_[i] - tau0[i]) / c_.scale[i];
-    bl[j] = (lower_[i] - tau0[i]) / c_.scale[i];
+    bu[j] = (upper_[i] - tau0[i]) / scale_[i];
+    bl[j] = (lower_[i] - tau0[i]) / scale_[i];
   }
   for (int k = 0; k < r; ++k) {
     const int d = rows_.dof[k];
-    for (int j = 0; j < n; ++j) A(k, j) = (dt / rows_.unit[k]) * minv_(d, free[j]) * c_.scale[free[j]];
+    for (int j = 0; j < n; ++j) A(k, j) = (dt / rows_.unit[k]) * minv_(d, free[j]) * scale_[free[j]];
     A(k, n + k) = -1.0;
     H[n + k] = weight[k];
     const double vn = v[d] + a0[d] * dt;
@@ -161,7 +161,7 @@ bool Step::filter(const double* q, const double* v) {
   const bool ok = (!ahead || crossed) ? solve_qp(H, A, bu, bl, n, x) : ramped(v, a0, tau0, free, A, H, bu, bl, x);
   if (!ok) return false;
   Vec dtau = Vec::Zero(nv);
-  for (int j = 0; j < n; ++j) dtau[free[j]] = c_.scale[free[j]] * x[j];
+  for (int j = 0; j < n; ++j) dtau[free[j]] = scale_[free[j]] * x[j];
   tau_ = tau0 + dtau;
   a_ = a0 + minv_ * dtau;
   return true;
@@ -195,7 +195,7 @@ void Step::own_first(const Vec& vn, Vec& tau, std::vector<char>& fixed) {
       double want = gathered;
       if (!back) {  // filter._turning
         const double room = std::max(c_.speed_limit[d] - (dn ? -vd : vd), 0.0);
-        const double jerk = JERK_SHARE * c_.recovery_rate[d] * m[k];
+        const double jerk = JERK_SHARE * c_.torque_rate[d] * m[k];
         want = std::max(gathered, std::sqrt(2.0 * (room > 0.0 ? jerk * room : 0.0)));
       }
       if (dn) want = -want;
@@ -218,7 +218,7 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
   const int nv = c_.nv, n = static_cast<int>(free.size()), r = static_cast<int>(A.rows());
   const double dt = c_.control_dt, T = c_.horizon, s = T - dt;
   const double c1 = 0.5 * dt * dt + dt * s + s * s / 3.0, c2 = s * s / 6.0, e1 = dt + 0.5 * s, e2 = 0.5 * s;
-  const double e = c_.envelope_inertia_error;
+  const double e = envelope_e_;
   std::vector<double> plants = (e != 0.0 && has_free_) ? std::vector<double>{1.0 - e, 1.0 + e}
                                                        : std::vector<double>{1.0};
   const Vec af = has_free_ ? free_ : Vec::Zero(nv);
@@ -242,8 +242,8 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
       g1 = g1 + (1.0 - kappa) * g2;
       g2 = kappa * g2;
       Eigen::RowVectorXd row(n + nv);
-      for (int j = 0; j < n; ++j) row[j] = g1[free[j]] * c_.scale[free[j]];
-      for (int j = 0; j < nv; ++j) row[n + j] = g2[j] * c_.scale[j];
+      for (int j = 0; j < n; ++j) row[j] = g1[free[j]] * scale_[free[j]];
+      for (int j = 0; j < nv; ++j) row[n + j] = g2[j] * scale_[j];
       rows.push_back(row);
       bound.push_back(lk_d_[k] - stop[k]);
       unit.push_back(c_.reference_speed[k] * T);
@@ -275,8 +275,8 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
     } else {  // filter._with_rows
       const int z = n + nv, N = z + r + r2, M = nv + r + r2;
       Mat big = Mat::Zero(M, N);
-      for (int i = 0; i < nv; ++i) big(i, n + i) = c_.scale[i];
-      for (int j = 0; j < n; ++j) big(free[j], j) = -c_.scale[free[j]];
+      for (int i = 0; i < nv; ++i) big(i, n + i) = scale_[i];
+      for (int j = 0; j < n; ++j) big(free[j], j) = -scale_[free[j]];
       big.block(nv, 0, r, n) = A.leftCols(n);
       big.block(nv, z, r, r) = A.rightCols(r);
       Vec weight(N), upper(n + nv + M), lower(n + nv + M);
@@ -287,9 +287,9 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
       upper.head(n) = bu.head(n);
       lower.head(n) = bl.head(n);
       for (int i = 0; i < nv; ++i) {
-        upper[n + i] = (box_hi_[i] - tau0[i]) / c_.scale[i];
-        lower[n + i] = (box_lo_[i] - tau0[i]) / c_.scale[i];
-        const double ramp = std::min(c_.recovery_rate[i] * (T - dt), NO_BOUND);
+        upper[n + i] = (box_hi_[i] - tau0[i]) / scale_[i];
+        lower[n + i] = (box_lo_[i] - tau0[i]) / scale_[i];
+        const double ramp = std::min(c_.torque_rate[i] * (T - dt), NO_BOUND);
         upper[z + i] = ramp;
         lower[z + i] = -ramp;
       }
@@ -311,10 +311,10 @@ bool Step::ramped(const double* v, const Vec& a0, const Vec& tau0, const std::ve
     x = y;
     have = true;
     Vec dtau = Vec::Zero(nv);
-    for (int j = 0; j < n; ++j) dtau[free[j]] = c_.scale[free[j]] * y[j];
+    for (int j = 0; j < n; ++j) dtau[free[j]] = scale_[free[j]] * y[j];
     Vec end = dtau;
     if (r2 > 0) {
-      for (int i = 0; i < nv; ++i) end[i] = c_.scale[i] * y[n + i];
+      for (int i = 0; i < nv; ++i) end[i] = scale_[i] * y[n + i];
       for (int w : keep) watched[row_dof[w]] = 1;
     }
     reach(a0 + minv_ * dtau, a0 + minv_ * end, reached);

@@ -59,7 +59,6 @@ Config make_config(const py::dict& d) {
   c.effort = item<Vec>(d, "effort");
   c.clip = item<bool>(d, "clip");
   c.rate_limited = item<bool>(d, "rate_limited");
-  c.rate_step = item<Vec>(d, "rate_step");
   c.filter_gain = item<double>(d, "filter_gain");
   c.gravity_from_robot = item<bool>(d, "gravity_from_robot");
   c.outside_raise = item<bool>(d, "outside_raise");
@@ -72,7 +71,6 @@ Config make_config(const py::dict& d) {
   c.inertia = item<Vec>(d, "inertia");
   c.brake_acceleration = item<Vec>(d, "brake_acceleration");
   c.inertia_error = item<double>(d, "inertia_error");
-  c.envelope_inertia_error = item<double>(d, "envelope_inertia_error");
   c.reference_speed = item<Vec>(d, "reference_speed");
   c.recovery_speed = item<Vec>(d, "recovery_speed");
   c.recovery_ramp = item<Vec>(d, "recovery_ramp");
@@ -80,21 +78,18 @@ Config make_config(const py::dict& d) {
   c.velocity_rows = indices(d, "velocity_rows");
   c.control_dt = item<double>(d, "control_dt");
   c.govern_velocity = item<bool>(d, "govern_velocity");
-  c.brake_deceleration = item<Vec>(d, "brake_deceleration");
   c.brake_jerk = item<Vec>(d, "brake_jerk");
   c.halfrange = item<Vec>(d, "halfrange");
   c.acceleration_bound = item<Vec>(d, "acceleration_bound");
-  c.scale = item<Vec>(d, "scale");
-  c.recovery_rate = item<Vec>(d, "recovery_rate");
+  c.torque_rate = item<Vec>(d, "torque_rate");
   c.horizon = item<double>(d, "horizon");
   const auto nl = static_cast<Eigen::Index>(c.limited.size());
-  for (const Vec* x : {&c.effort, &c.rate_step, &c.speed_limit, &c.brake_jerk, &c.acceleration_bound, &c.scale,
-                       &c.recovery_rate}) {
+  for (const Vec* x : {&c.effort, &c.speed_limit, &c.brake_jerk, &c.acceleration_bound, &c.torque_rate}) {
     if (x->size() != c.nv) throw py::value_error("a per-DoF entry of the native step configuration has the wrong size");
   }
   for (const Vec* x : {&c.margin, &c.center, &c.inner, &c.band, &c.strength, &c.damping, &c.inertia,
                        &c.brake_acceleration, &c.reference_speed, &c.recovery_speed, &c.recovery_ramp,
-                       &c.brake_deceleration, &c.halfrange}) {
+                       &c.halfrange}) {
     if (x->size() != nl) throw py::value_error("a per-limited-DoF entry of the native step configuration has the wrong size");
   }
   if (static_cast<Eigen::Index>(c.q_limited.size()) != nl) throw py::value_error("q_limited and limited differ in size");

@@ -17,6 +17,13 @@ Step::Step(const Config& config, const Dynamics& dynamics) : c_(config), dyn_(dy
   nl_ = static_cast<int>(c_.limited.size());
   box_lo_ = c_.clip ? Vec(-c_.effort) : Vec::Constant(nv, -kInf);
   box_hi_ = c_.clip ? c_.effort : Vec::Constant(nv, kInf);
+  rate_step_ = c_.torque_rate * c_.control_dt;
+  scale_.resize(nv);
+  for (int i = 0; i < nv; ++i) {
+    const double e = c_.effort[i];
+    scale_[i] = e > 0.0 && std::isfinite(e) ? e : 1.0;
+  }
+  envelope_e_ = c_.rate_limited ? c_.inertia_error : 0.0;
   for (Vec* x : {&offset_, &command_, &ta_, &last_in_, &held_, &lower_, &upper_, &free_, &gather_free_, &tau_, &a_,
                  &rhs_, &result_}) {
     x->resize(nv);
@@ -58,11 +65,11 @@ bool Step::torque(const double* q, const double* v, const double* tau, const dou
     }
     held_ = has_offset_ ? Vec(last_in_ + offset_) : last_in_;
     for (int i = 0; i < nv; ++i) {
-      const double lo = std::max(box_lo_[i], held_[i] - c_.rate_step[i]);
-      const double hi = std::min(box_hi_[i], held_[i] + c_.rate_step[i]);
+      const double lo = std::max(box_lo_[i], held_[i] - rate_step_[i]);
+      const double hi = std::min(box_hi_[i], held_[i] + rate_step_[i]);
       if (lo > hi) {
-        const double back = held_[i] + clamp(clamp(held_[i], box_lo_[i], box_hi_[i]) - held_[i], -c_.rate_step[i],
-                                             c_.rate_step[i]);
+        const double back = held_[i] + clamp(clamp(held_[i], box_lo_[i], box_hi_[i]) - held_[i], -rate_step_[i],
+                                             rate_step_[i]);
         lower_[i] = upper_[i] = back;
       } else {
         lower_[i] = lo;
@@ -85,13 +92,14 @@ bool Step::torque(const double* q, const double* v, const double* tau, const dou
     sig_[k] = (std::abs(ql_[k] - c_.center[k]) - c_.inner[k]) / c_.band[k];
     deepest = std::max(deepest, sig_[k]);
   }
-  has_free_ = c_.envelope_inertia_error != 0.0;  // Shield._free
+  has_free_ = envelope_e_ != 0.0;  // Shield._free
   if (has_free_) dyn_.forward(q, v, zeros_, free_);
   gathered_ = false;
   has_minv_ = box && c_.govern_velocity;
   if (has_minv_) dyn_.inverse_mass(q, minv_);
+  maps_ = deepest > 0.0;  // in a band: the maps act
   bool done = false;
-  if (deepest <= 0.0) {
+  if (!maps_) {
     done = transparent(q, v);
     if (done && c_.filter_gain != 1.0 && tau_ == ta_) {  // the nominal command itself gives it
       last_ = has_offset_ ? Vec(tau_ - offset_) : tau_;
@@ -153,8 +161,8 @@ void Step::configuration_jerk() {
 
 // Envelope.holds
 bool Step::holds(const Vec& a) const {
-  if (c_.envelope_inertia_error != 0.0 && has_free_) {
-    const double e = c_.envelope_inertia_error;
+  if (envelope_e_ != 0.0 && has_free_) {
+    const double e = envelope_e_;
     for (double h : {1.0 - e, 1.0 + e}) {
       Vec ah = free_ + (a - free_) / h;
       if (!holds_on(ah)) return false;
@@ -175,7 +183,7 @@ bool Step::holds_on(const Vec& a) const {
     const double al = sg * a[i];
     const double vn = sg * v[i] + al * dt;
     double s, ds_v, ds_a;
-    stopping_distance(vn, al, c_.brake_deceleration[k], jerk_[k], s, ds_v, ds_a);
+    stopping_distance(vn, al, c_.brake_acceleration[k], jerk_[k], s, ds_v, ds_a);
     if (s + vn * dt > BRAKING_WATCH * d) return false;
   }
   for (int j : c_.velocity_rows) {
@@ -206,9 +214,6 @@ double Step::gather(int k, const double* q, const double* v) {
 // Shield._shielded without the filter: false where the filter must decide.
 bool Step::shielded(const double* q, const double* v) {
   const int nv = c_.nv;
-  double deepest = -kInf;
-  for (int k = 0; k < nl_; ++k) deepest = std::max(deepest, sig_[k]);
-  maps_ = deepest > 0.0;
   const bool maps = maps_;
   if (maps) {  // BarrierTerms.slopes
     for (int k = 0; k < nl_; ++k) {
@@ -317,9 +322,9 @@ void Step::build_rows(const double* q, const double* v, const Vec& a_rows) {
       const double an = sg * a_rows[i];
       const double vn = sg * v[i] + an * dt;
       double s, ds_v, ds_a;
-      stopping_distance(vn, an, c_.brake_deceleration[k], jerk_[k], s, ds_v, ds_a);
+      stopping_distance(vn, an, c_.brake_acceleration[k], jerk_[k], s, ds_v, ds_a);
       if (s + vn * dt > BRAKING_WATCH * d && sig_[k] < SIGMA_MAX) {
-        const double bound = braking_speed_bound(vn, an, d, c_.brake_deceleration[k], jerk_[k], dt);
+        const double bound = braking_speed_bound(vn, an, d, c_.brake_acceleration[k], jerk_[k], dt);
         if (upper_side) {
           hi = std::min(hi, bound);
         } else {
@@ -363,7 +368,7 @@ void Step::build_rows(const double* q, const double* v, const Vec& a_rows) {
   r.hi.conservativeResize(n);
   r.weight.conservativeResize(n);
   r.unit.conservativeResize(n);
-  const double e = c_.envelope_inertia_error;
+  const double e = envelope_e_;
   if (e != 0.0 && has_free_) {  // Envelope.robust
     for (int k = 0; k < n; ++k) {
       const int dof = r.dof[k];

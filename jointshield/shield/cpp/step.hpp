@@ -21,17 +21,15 @@ struct Config {
   Vec effort;                  // (nv,) effort limits
   bool clip = true;
   bool rate_limited = false;
-  Vec rate_step;               // (nv,) torque_rate * control_dt
   double filter_gain = 1.0;
   bool gravity_from_robot = false;
   bool outside_raise = false;
   Vec margin;                  // (n_limited,)
   // the barrier terms (n_limited,)
   Vec center, inner, band, strength;
-  // the input forces and the gather rate (n_limited,)
+  // the input forces, the gather rate and the rate-limited brake's deceleration (n_limited,)
   Vec damping, inertia, brake_acceleration;
-  double inertia_error = 0.0;           // the shield's
-  double envelope_inertia_error = 0.0;  // the envelope's (0 without a rate limit)
+  double inertia_error = 0.0;
   // the envelope
   Vec reference_speed, recovery_speed, recovery_ramp;  // (n_limited,)
   Vec speed_limit;                                      // (nv,)
@@ -39,13 +37,11 @@ struct Config {
   double control_dt = 1e-3;
   bool govern_velocity = true;
   // the rate-limited brake (with a rate limit)
-  Vec brake_deceleration;  // (n_limited,)
   Vec brake_jerk;          // (nv,)
-  Vec halfrange;           // (n_limited,)
+  Vec halfrange;           // (n_limited,) of the held range
   Vec acceleration_bound;  // (nv,)
-  // the filter
-  Vec scale;          // (nv,) the effort limits, 1 where none
-  Vec recovery_rate;  // (nv,) the torque rates, inf where none
+  // the rate box, the recovery caps and the lookahead
+  Vec torque_rate;       // (nv,) the torque rates [N·m/s], inf where none
   double horizon = 0.0;  // the lookahead's horizon [s] (0: none)
 };
 
@@ -110,6 +106,9 @@ class Step {
   Dynamics dyn_;
   int nl_;
   Vec box_lo_, box_hi_;  // the torques allowed without a rate limit
+  Vec rate_step_;        // torque_rate * control_dt
+  Vec scale_;            // the effort limits, 1 where none
+  double envelope_e_;    // the envelope's inertia error: the shield's under a rate limit, else 0
   bool has_last_ = false;
   Vec last_;
   // per-call scratch
