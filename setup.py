@@ -27,6 +27,7 @@ except ImportError:  # a build without the build requirements (no isolation): no
 SOURCES = [
     "jointshield/shield/cpp/dynamics.cpp",
     "jointshield/shield/cpp/filter.cpp",
+    "jointshield/shield/cpp/loop.cpp",
     "jointshield/shield/cpp/module.cpp",
     "jointshield/shield/cpp/step.cpp",
 ]

@@ -4,6 +4,8 @@ The simulator knows nothing of barriers: it calls a controller ``(t, q, v) -> ta
 control period, holds the torque, optionally clips it to the plant's effort limits, and
 integrates the plant with :func:`pinocchio.aba` in substeps, or hands the period to another
 physics engine (a :class:`PhysicsEngine`, e.g. :class:`~jointshield.bench.mujoco_plant.MujocoPlant`).
+Where the compiled extension is there (:mod:`jointshield.shield.compiled`), the loop over the
+periods runs compiled for the Pinocchio plant by semi-implicit Euler, calling the controller back.
 """
 
 from __future__ import annotations
@@ -11,13 +13,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Any, Literal, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .actuator import Actuator
+from .actuator import Actuator, ActuatorState
 from .errors import ConfigurationError, InvalidInputError
 from .record import robot_record, shield_record
 from .robot import Robot
@@ -85,6 +87,7 @@ def simulate(
     external: Callable[[float, Array, Array], ArrayLike] | None = None,
     actuator: Actuator | None = None,
     actuator_initial: ArrayLike | None = None,
+    loop: Literal["auto", "compiled", "python"] = "auto",
 ) -> Trajectory:
     """Run ``controller`` on the robot in a zero-order-hold loop.
 
@@ -135,6 +138,14 @@ def simulate(
     actuator_initial:
         The command the interface holds when the run starts [N·m], ``(nv,)``; default the arm
         held against gravity (see :meth:`~jointshield.Actuator.start`).
+    loop:
+        The loop over the control periods. ``"auto"`` (default): compiled where the compiled
+        extension is there (:mod:`jointshield.shield.compiled`) and the plant is Pinocchio's by
+        semi-implicit Euler, with the controller and ``external`` called back from it; else the
+        Python loop. The two take the same steps (the same noise draws, delay, interface, clip
+        and plant) and agree to rounding. ``"python"``: the Python loop; ``"compiled"``: the
+        compiled one, or a :class:`~jointshield.ConfigurationError` saying why it cannot run.
+        ``meta["loop"]`` says which one ran.
     """
     q, v = _state(robot, q0, v0)
     if not callable(controller):
@@ -150,46 +161,25 @@ def simulate(
         raise ConfigurationError(f"actuator must be a jointshield.Actuator; got {type(actuator).__name__}")
     interface = None if actuator is None else actuator.start(plant_robot, q, control_dt, actuator_initial)
     n = int(round(duration / control_dt))
-    rng = np.random.default_rng(seed)
     T: Array = np.arange(n + 1, dtype=float) * control_dt
-    Q = np.empty((n + 1, robot.nq))
-    V = np.empty((n + 1, robot.nv))
-    NOM = np.full((n + 1, robot.nv), np.nan)
-    TAU = np.full((n + 1, robot.nv), np.nan)
-    APP = np.full((n + 1, robot.nv), np.nan)
-    MAR = np.empty((n + 1, robot.nv))
-    Q[0], V[0], MAR[0] = q, v, plant_robot.limit_distance(q)
-    pending: list[Array] = []
-    for k in range(n):
-        qm, vm = _measured(plant_robot.model, q, v, q_noise, v_noise, rng)
-        cmd = _command(controller, float(T[k]), qm, vm, robot.nv)
-        nominal = getattr(controller, "last_nominal", None)
-        NOM[k] = cmd if nominal is None else nominal
-        TAU[k] = cmd
-        pending.append(cmd)
-        applied = pending.pop(0) if len(pending) > delay else pending[0]
-        if interface is not None:
-            applied = interface(applied, q)
-        if clip:
-            applied = np.clip(applied, -effort, effort)
-        APP[k] = applied
-        if external is not None:
-            applied = applied + _external(external, float(T[k]), q, v, robot.nv)
-        q, v, worst = integrate.period(q, v, applied) if engine is None else engine.period(q, v, applied, control_dt)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            raise InvalidInputError(f"the plant diverged at t={T[k + 1]:.6g} (non-finite state)")
-        Q[k + 1], V[k + 1], MAR[k + 1] = q, v, worst
-        if stop_on_violation and bool((worst < 0.0).any()):
-            n = k + 1
-            T, Q, V, NOM, TAU, APP, MAR = (np.array(x[: n + 1], dtype=float) for x in (T, Q, V, NOM, TAU, APP, MAR))
-            NOM[-1] = TAU[-1] = APP[-1] = np.nan
-            break
+    rows = _Rows(T, np.empty((n + 1, robot.nq)), *(np.empty((n + 1, robot.nv)) for _ in range(5)))
+    rows.Q[0], rows.V[0], rows.MAR[0] = q, v, plant_robot.limit_distance(q)
+    rows.NOM[:] = rows.TAU[:] = rows.APP[:] = np.nan
+    periods = _Loop(controller, external, integrate, engine, interface, effort if clip else None, control_dt,
+                    (delay, q_noise, v_noise), loop)  # fmt: skip
+    last = periods.run(rows, seed, stop_on_violation)
+    if last < n:  # stopped at the first period in which a limit was crossed
+        n = last
+        rows = _Rows(*(np.array(x[: n + 1], dtype=float) for x in rows))
+        rows.NOM[-1] = rows.TAU[-1] = rows.APP[-1] = np.nan
+    T, Q, V, NOM, TAU, APP, MAR = rows
     meta = {
         "robot": robot.name,
         "control_dt": control_dt,
         "substeps": nsub,
         "integrator": integrator,
         "plant": "pinocchio" if engine is None else str(getattr(engine, "name", type(engine).__name__)),
+        "loop": "python" if periods.native is None else "compiled",
         "clip": clip,
         "label": label,
         "delay": delay,
@@ -296,7 +286,11 @@ def _measured(
 
 def _command(controller: Callable[[float, Array, Array], ArrayLike], t: float, q: Array, v: Array, nv: int) -> Array:
     """The controller's torque at ``t`` on copies of the measured state, checked."""
-    cmd = real_array(controller(t, q.copy(), v.copy()), "controller output", InvalidInputError)
+    return _checked_command(controller(t, q.copy(), v.copy()), t, nv)
+
+
+def _checked_command(raw: ArrayLike, t: float, nv: int) -> Array:
+    cmd = real_array(raw, "controller output", InvalidInputError)
     if cmd.shape != (nv,):
         raise InvalidInputError(f"controller returned shape {cmd.shape}; expected ({nv},)")
     if not np.all(np.isfinite(cmd)):
@@ -305,10 +299,146 @@ def _command(controller: Callable[[float, Array, Array], ArrayLike], t: float, q
 
 
 def _external(external: Callable[[float, Array, Array], ArrayLike], t: float, q: Array, v: Array, nv: int) -> Array:
-    ext = real_array(external(t, q.copy(), v.copy()), "external torque", InvalidInputError)
+    return _checked_external(external(t, q.copy(), v.copy()), t, nv)
+
+
+def _checked_external(raw: ArrayLike, t: float, nv: int) -> Array:
+    ext = real_array(raw, "external torque", InvalidInputError)
     if ext.shape != (nv,) or not np.all(np.isfinite(ext)):
         raise InvalidInputError(f"external torque must be finite with shape ({nv},); got {ext.tolist()} at t={t:.6g}")
     return ext
+
+
+class _Rows(NamedTuple):
+    """A run's rows, ``n + 1`` each: times, states, torques and limit distances (:class:`Trajectory`)."""
+
+    T: Array
+    Q: Array
+    V: Array
+    NOM: Array
+    TAU: Array
+    APP: Array
+    MAR: Array
+
+
+#: Control periods the compiled loop runs per call (their noise is drawn per call).
+LOOP_CHUNK = 1024
+
+
+class _Loop:
+    """:func:`simulate`'s loop over the control periods: in Python, or, for the Pinocchio plant
+    by semi-implicit Euler where the extension is there (:mod:`jointshield.shield.compiled`),
+    compiled (the controller and ``external`` called back), with the same steps.
+    """
+
+    def __init__(
+        self,
+        controller: Callable[[float, Array, Array], ArrayLike],
+        external: Callable[[float, Array, Array], ArrayLike] | None,
+        integrate: Integrator,
+        engine: PhysicsEngine | None,
+        interface: ActuatorState | None,
+        effort: Array | None,
+        control_dt: float,
+        options: tuple[int, float, float],
+        kind: str = "auto",
+    ) -> None:
+        self.controller, self.external = controller, external
+        self.integrate, self.engine, self.interface = integrate, engine, interface
+        self.effort, self.control_dt = effort, control_dt  # effort None: no clip
+        self.delay, self.q_noise, self.v_noise = options
+        self.nv = integrate.robot.nv
+        if kind not in ("auto", "compiled", "python"):
+            raise ConfigurationError(f"loop must be 'auto', 'compiled' or 'python'; got {kind!r}")
+        why = None
+        if engine is not None:
+            why = "the plant is another physics engine"
+        elif integrate.native is None:
+            why = "the plant is integrated by RK4" if integrate.rk4 else f"the extension is not used: {integrate.why}"
+        if kind == "compiled" and why is not None:
+            raise ConfigurationError(f"loop='compiled' cannot run here: {why}")
+        #: The compiled loop, or ``None``: the Python one.
+        self.native = None if kind == "python" or why is not None else self._compiled()
+
+    def _compiled(self) -> Any:
+        it, a = self.integrate, self.interface
+        actuator = None
+        if a is not None:
+            actuator = {
+                "gain": float(a.gain),
+                "step_limit": np.asarray(a.step_limit, dtype=float),
+                "limit_rate": bool(a.actuator.limit_rate),
+                "adds_gravity": bool(a.actuator.adds_gravity),
+                "last": a.last,
+            }
+        effort = np.full(self.nv, np.inf) if self.effort is None else self.effort
+        return compiled.make_loop(
+            it.native, it.h, it.nsub, it.q_limited, it.lower, it.upper, np.flatnonzero(it.robot.limited),
+            effort, self.effort is not None, self.delay, self.q_noise, self.v_noise, actuator,
+        )  # fmt: skip
+
+    def run(self, rows: _Rows, seed: int | None, stop: bool) -> int:
+        """Fill ``rows`` from their first state; returns the last row written (fewer than the
+        periods where ``stop`` ended the run at a crossing).
+        """
+        rng = np.random.default_rng(seed)
+        if self.native is None:
+            return self._python(rows, rng, stop)
+        return self._native(self.native, rows, rng, stop)
+
+    def _native(self, native: Any, rows: _Rows, rng: np.random.Generator, stop: bool) -> int:
+        n, nv = len(rows.T) - 1, self.nv
+        kinds = int(self.q_noise > 0.0) + int(self.v_noise > 0.0)
+        k = 0
+        while k < n:
+            k1 = min(n, k + LOOP_CHUNK)
+            # the draws of simulation._measured, period by period: q's noise, then v's
+            noise = rng.standard_normal((k1 - k, kinds, nv)) if kinds else np.empty((0, 0, 0))
+            last, status = native.run(
+                self.controller, self.external, lambda raw, t: _checked_command(raw, t, nv),
+                lambda raw, t: _checked_external(raw, t, nv), *rows, noise, k, k1, stop,
+            )  # fmt: skip
+            if status == 1:
+                raise InvalidInputError(f"the plant diverged at t={rows.T[last]:.6g} (non-finite state)")
+            k = last if status == 2 else k1
+            if status == 2:
+                break
+        if self.interface is not None:  # the actuator's state as the Python loop leaves it
+            self.interface.last = native.last
+            self.interface.excess_steps = int(native.excess_steps)
+            self.interface.worst_excess = float(native.worst_excess)
+        return k
+
+    def _python(self, rows: _Rows, rng: np.random.Generator, stop: bool) -> int:
+        model, nv, n = self.integrate.model, self.nv, len(rows.T) - 1
+        q, v = rows.Q[0].copy(), rows.V[0].copy()
+        pending: list[Array] = []
+        for k in range(n):
+            t = float(rows.T[k])
+            qm, vm = _measured(model, q, v, self.q_noise, self.v_noise, rng)
+            cmd = _command(self.controller, t, qm, vm, nv)
+            nominal = getattr(self.controller, "last_nominal", None)
+            rows.NOM[k] = cmd if nominal is None else nominal
+            rows.TAU[k] = cmd
+            pending.append(cmd)
+            applied = pending.pop(0) if len(pending) > self.delay else pending[0]
+            if self.interface is not None:
+                applied = self.interface(applied, q)
+            if self.effort is not None:
+                applied = np.clip(applied, -self.effort, self.effort)
+            rows.APP[k] = applied
+            if self.external is not None:
+                applied = applied + _external(self.external, t, q, v, nv)
+            if self.engine is None:
+                q, v, worst = self.integrate.period(q, v, applied)
+            else:
+                q, v, worst = self.engine.period(q, v, applied, self.control_dt)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                raise InvalidInputError(f"the plant diverged at t={rows.T[k + 1]:.6g} (non-finite state)")
+            rows.Q[k + 1], rows.V[k + 1], rows.MAR[k + 1] = q, v, worst
+            if stop and bool((worst < 0.0).any()):
+                return k + 1
+        return n
 
 
 class Integrator:
@@ -330,17 +460,20 @@ class Integrator:
         lim = plant.limited
         self._limited = lim
         self._iq = plant.q_index[lim]
-        self._lower, self._upper = plant.lower[lim], plant.upper[lim]
-        self._q_limited = [int(i) for i in self._iq]
+        #: The limited DoFs' configuration indices and their limits (the ``worst`` of :meth:`period`).
+        self.q_limited = [int(i) for i in self._iq]
+        self.lower, self.upper = plant.lower[lim], plant.upper[lim]
         rebuilt = compiled.rebuild(self.model) if compiled.available() and not self.rk4 else None
         #: The plant rebuilt by the compiled extension, which runs a semi-implicit Euler period
         #: in one call (:mod:`jointshield.shield.compiled`), or ``None``: the Python loop.
         self.native = None if rebuilt is None or isinstance(rebuilt, str) else rebuilt
+        #: Why :attr:`native` is ``None`` (``""`` where it is not).
+        self.why = rebuilt if isinstance(rebuilt, str) else (compiled.unavailable_reason() or "")
 
     def _limit_distance(self, q: Array) -> Array:
         """The limited DoFs' distances to their nearer limit (:meth:`Robot.limit_distance`)."""
         qd = q[self._iq]
-        return np.minimum(qd - self._lower, self._upper - qd)
+        return np.minimum(qd - self.lower, self.upper - qd)
 
     def _accel(self, q: Array, v: Array, tau: Array) -> Array:
         return np.array(pin.aba(self.model, self.data, q, v, tau))
@@ -351,7 +484,7 @@ class Integrator:
         """
         done = None
         if self.native is not None:  # the same steps in one compiled call (None: a non-finite input)
-            done = self.native.euler_period(q, v, tau, self.h, self.nsub, self._q_limited, self._lower, self._upper)
+            done = self.native.euler_period(q, v, tau, self.h, self.nsub, self.q_limited, self.lower, self.upper)
         if done is not None:
             q, v, worst = done
         else:

@@ -324,3 +324,27 @@ def test_the_compiled_plant_period_is_the_python_loop(name: str) -> None:
         slow.period(robot.neutral(), np.zeros(robot.nv), huge),
     )
     assert not np.all(np.isfinite(got[1])) and not np.all(np.isfinite(want[1]))
+
+
+@needs_native
+@pytest.mark.parametrize("gravity", ["included", "robot"])
+@pytest.mark.parametrize("name", [_arm(n) for n in ARMS])
+def test_the_compiled_prediction_is_the_python_one(name: str, gravity: str) -> None:
+    # Shield.predict (a shield told its latency predicts the state it acts on) by the extension
+    # against the Python loop of pin.aba and pin.integrate
+    robot = _robot(name)
+    fast = js.Shield(robot, latency=2, gravity=gravity)
+    slow = js.Shield(robot, latency=2, gravity=gravity, step="python")
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        q = pin.randomConfiguration(robot.model, robot.neutral() - 1.0, robot.neutral() + 1.0)
+        v = rng.normal(size=robot.nv)
+        sent = rng.normal(size=(2, robot.nv)) * _effort(robot)
+        for got, want in zip(fast.predict(q, v, sent), slow.predict(q, v, sent), strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    # a list is converted, and a non-finite torque refused, by the Python step
+    q = robot.neutral()
+    listed = fast.predict(q.tolist(), [0.0] * robot.nv, [[0.0] * robot.nv])
+    np.testing.assert_allclose(listed[0], slow.predict(q, np.zeros(robot.nv), np.zeros((1, robot.nv)))[0])
+    with pytest.raises(js.InvalidInputError, match="sent has non-finite entries"):
+        fast.predict(q, np.zeros(robot.nv), np.full((1, robot.nv), np.nan))

@@ -22,8 +22,11 @@ squares) and eiquadprog does not, the two steps differ; :attr:`Shield.step_count
 <jointshield.Shield.step_counts>` counts those calls of the Python step.
 
 The extension also runs the plant's semi-implicit Euler period in one call
-(:class:`~jointshield.simulation.Integrator`). ``JOINTSHIELD_STEP=python`` in the environment
-switches both off: ``step="auto"`` (the default) then takes the Python step.
+(:class:`~jointshield.simulation.Integrator`), :func:`~jointshield.simulate`'s loop over the
+control periods (``loop="auto"``: the measured state and its noise, the delay, the torque
+interface, the clip and the plant, the controller and the external torque called back), and
+:meth:`Shield.predict <jointshield.Shield.predict>`. ``JOINTSHIELD_STEP=python`` in the
+environment switches all of them off: ``step="auto"`` (the default) then takes the Python step.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ __all__ = [
     "JOINT_KINDS",
     "available",
     "joint_specs",
+    "make_loop",
     "make_step",
     "pinocchio_headers",
     "rebuild",
@@ -179,3 +183,12 @@ def make_step(model: Any, config: dict[str, Any]) -> Any:
     if native is None:  # pragma: no cover - callers rebuild the model first
         raise RuntimeError(_IMPORT_ERROR)
     return native.Step(model, config)
+
+
+def make_loop(model: Any, *args: Any) -> Any:
+    """The extension's loop of :func:`~jointshield.simulate` (``native.Loop``) on the rebuilt plant
+    ``model`` (:func:`rebuild`); ``args`` as ``native.Loop`` takes them.
+    """
+    if native is None:  # pragma: no cover - callers rebuild the model first
+        raise RuntimeError(_IMPORT_ERROR)
+    return native.Loop(model, *args)

@@ -851,6 +851,11 @@ class Shield:
         :math:`v^+ = v + \ddot q\,\Delta t`, :math:`q^+ = q \oplus (v + \tfrac12 \ddot q\,\Delta t)\,\Delta t`.
         Returns ``(q, v)``, new arrays.
         """
+        native = self._native
+        if native is not None:  # the same steps compiled (None: an input the checks below convert or refuse)
+            out = native.predict(q, v, sent)
+            if out is not None:
+                return cast(tuple[Array, Array], out)
         qa, va, _ = self._check(q, v)
         taus = real_array(sent, "sent", InvalidInputError)
         if taus.size and (taus.ndim != 2 or taus.shape[1] != self.robot.nv):

@@ -155,6 +155,8 @@ void Dynamics::gravity(const double* q, Vec& out) {
   out = pinocchio::computeGeneralizedGravity(m, impl_->data, ConstMap(q, m.nq));
 }
 
+void Dynamics::integrate(const Vec& q, const Vec& dq, Vec& out) { out = pinocchio::integrate(impl_->model, q, dq); }
+
 void Dynamics::euler_period(Vec& q, Vec& v, const Vec& tau, double h, int nsub, const std::vector<int>& q_limited,
                             const Vec& lower, const Vec& upper, Vec& worst) {
   Model& m = impl_->model;

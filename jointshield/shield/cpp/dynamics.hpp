@@ -53,6 +53,8 @@ class Dynamics {
   void inverse_mass(const double* q, Mat& out);
   // g(q).
   void gravity(const double* q, Vec& out);
+  // q ⊕ dq (Pinocchio's integrate), into out.
+  void integrate(const Vec& q, const Vec& dq, Vec& out);
   // One control period of `nsub` semi-implicit Euler steps of `h` under the torque `tau`
   // (v += h a, q = integrate(q, h v)), into q and v; `worst` (the size of `q_limited`) the
   // smallest distance of q[q_limited] to [lower, upper] over the period, the start included.

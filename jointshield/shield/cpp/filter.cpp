@@ -31,8 +31,8 @@ bool solve_qp(const Vec& H, const Mat& A, const Vec& bu, const Vec& bl, int boun
   Mat CE = Mat::Zero(neq, nx), CI = Mat::Zero(nin, nx);
   Vec ce0(neq), ci0(nin);
   int e = 0, c = 0;
-  auto add = [&](const Eigen::RowVectorXd& coefficients, double lo, double hi) {
-    Eigen::RowVectorXd row = coefficients.cwiseQuotient(root.transpose());
+  Eigen::RowVectorXd row(nx);
+  auto add = [&](double lo, double hi) {  // the constraint lo <= row y <= hi, row = coefficients / sqrt(H)
     const double norm = row.norm();
     if (!(norm > 0.0)) return;  // no variable in it: nothing to hold
     row /= norm;
@@ -50,14 +50,24 @@ bool solve_qp(const Vec& H, const Mat& A, const Vec& bu, const Vec& bl, int boun
       ci0[c++] = -lo / norm;
     }
   };
-  for (int i = 0; i < bounded; ++i) add(Eigen::RowVectorXd::Unit(nx, i), bl[i], bu[i]);
-  for (int j = 0; j < m; ++j) add(A.row(j), bl[bounded + j], bu[bounded + j]);
+  for (int i = 0; i < bounded; ++i) {
+    row.setZero();
+    row[i] = 1.0 / root[i];
+    add(bl[i], bu[i]);
+  }
+  for (int j = 0; j < m; ++j) {
+    row = A.row(j).cwiseQuotient(root.transpose());
+    add(bl[bounded + j], bu[bounded + j]);
+  }
   CE.conservativeResize(e, nx);
   ce0.conservativeResize(e);
   CI.conservativeResize(c, nx);
   ci0.conservativeResize(c);
   eiquadprog::solvers::EiquadprogFast qp;
   qp.reset(nx, e, c);
+  // the Hessian is the identity: its Cholesky factor's inverse too, given rather than computed
+  qp.m_J.setIdentity(nx, nx);
+  qp.is_inverse_provided_ = true;
   const Mat hess = Mat::Identity(nx, nx);
   Vec y(nx);
   const auto status = qp.solve_quadprog(hess, Vec::Zero(nx), CE, ce0, CI, ci0, y);

@@ -10,6 +10,8 @@
 #include <cmath>
 #include <string>
 
+#include "arrays.hpp"
+#include "loop.hpp"
 #include "step.hpp"
 
 namespace py = pybind11;
@@ -19,22 +21,10 @@ using jointshield::JointKind;
 using jointshield::JointSpec;
 using jointshield::Step;
 using jointshield::Vec;
+using jointshield::array;
+using jointshield::finite_vector;
 
 namespace {
-
-// A finite float64 vector of n entries laid out contiguously, or null (the Python step then
-// converts it, or raises naming the problem).
-const double* finite_vector(py::handle h, py::ssize_t n) {
-  if (!py::isinstance<py::array_t<double>>(h)) return nullptr;
-  auto arr = py::reinterpret_borrow<py::array>(h);
-  if (arr.ndim() != 1 || arr.shape(0) != n || !arr.dtype().is(py::dtype::of<double>())) return nullptr;
-  if (!(arr.flags() & py::array::c_style)) return nullptr;
-  const double* p = static_cast<const double*>(arr.data());
-  for (py::ssize_t i = 0; i < n; ++i) {
-    if (!std::isfinite(p[i])) return nullptr;
-  }
-  return p;
-}
 
 const double* checked(py::handle h, py::ssize_t n, const char* what) {
   const double* p = finite_vector(h, n);
@@ -133,12 +123,6 @@ Step make_step(const Dynamics& dyn, const py::dict& config) {
   return Step(c, dyn);
 }
 
-py::array_t<double> array(const Vec& x) {
-  py::array_t<double> out(x.size());
-  std::copy(x.data(), x.data() + x.size(), out.mutable_data());
-  return out;
-}
-
 }  // namespace
 
 PYBIND11_MODULE(native, m) {
@@ -146,7 +130,7 @@ PYBIND11_MODULE(native, m) {
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   m.attr("EIQUADPROG_VERSION") = EIQUADPROG_VERSION;
   py::list names;
-  for (const char* name : {"EIQUADPROG_VERSION", "Model", "PINOCCHIO_VERSION", "Step", "solve_qp"}) names.append(name);
+  for (const char* name : {"EIQUADPROG_VERSION", "Loop", "Model", "PINOCCHIO_VERSION", "Step", "solve_qp"}) names.append(name);
   m.attr("__all__") = names;
   m.def(
       "solve_qp",
@@ -219,6 +203,7 @@ PYBIND11_MODULE(native, m) {
           py::arg("lower"), py::arg("upper"),
           "One control period of semi-implicit Euler steps: (q, v, the smallest limit distances), or None "
           "where an input is not a finite float vector.");
+  jointshield::bind_loop(m);
   py::class_<Step>(m, "Step")
       .def(py::init(&make_step), py::arg("model"), py::arg("config"))
       .def(
@@ -241,6 +226,30 @@ PYBIND11_MODULE(native, m) {
           },
           py::arg("q"), py::arg("v"), py::arg("tau"), py::arg("applied") = py::none(),
           "The shield's torque, or None where the Python step must take the call.")
+      .def(
+          "predict",
+          [](Step& s, py::handle q, py::handle v, py::handle sent) -> py::object {
+            const Config& c = s.config();
+            const double* qp = finite_vector(q, c.nq);
+            const double* vp = finite_vector(v, c.nv);
+            if (qp == nullptr || vp == nullptr || !py::isinstance<py::array_t<double>>(sent)) return py::none();
+            auto taus = py::reinterpret_borrow<py::array>(sent);
+            if (!taus.dtype().is(py::dtype::of<double>()) || !(taus.flags() & py::array::c_style) || taus.ndim() != 2 ||
+                taus.shape(1) != c.nv) {
+              return py::none();
+            }
+            const auto k = static_cast<int>(taus.shape(0));
+            const double* tp = static_cast<const double*>(taus.data());
+            for (py::ssize_t i = 0; i < taus.size(); ++i) {
+              if (!std::isfinite(tp[i])) return py::none();
+            }
+            Vec qn = jointshield::ConstMap(qp, c.nq), vn = jointshield::ConstMap(vp, c.nv);
+            s.predict(qn, vn, tp, k);
+            return py::make_tuple(array(qn), array(vn));
+          },
+          py::arg("q"), py::arg("v"), py::arg("sent"),
+          "Shield.predict: (q, v) after the torques sent (k, nv), or None where an input is not a finite "
+          "float64 array.")
       .def_property(
           "last",
           [](const Step& s) -> py::object {

@@ -44,6 +44,23 @@ void Step::clamp_out(Vec& x) const {
 
 // Shield.torque: the inputs, the rate box, the interface's filter, then the transparent path
 // or the whole step, and what is sent.
+void Step::predict(Vec& q, Vec& v, const double* sent, int k) {
+  const int nv = c_.nv;
+  const double dt = c_.control_dt;
+  Vec tau(nv), a(nv), g(nv), next(c_.nq);
+  for (int j = 0; j < k; ++j) {
+    tau = ConstMap(sent + static_cast<std::ptrdiff_t>(j) * nv, nv);
+    if (c_.gravity_from_robot) {  // the robot adds g(q) to what it is sent
+      dyn_.gravity(q.data(), g);
+      tau += g;
+    }
+    dyn_.forward(q.data(), v.data(), tau, a);
+    dyn_.integrate(q, (v + 0.5 * dt * a) * dt, next);
+    q = next;
+    v = v + dt * a;
+  }
+}
+
 bool Step::torque(const double* q, const double* v, const double* tau, const double* applied, double* out) {
   const int nv = c_.nv;
   vel_ = v;

@@ -71,6 +71,10 @@ class Step {
   // false, changing nothing, where the Python step must take the call.
   bool torque(const double* q, const double* v, const double* tau, const double* applied, double* out);
 
+  // Shield.predict: (q, v) after the `k` torques at `sent` (k rows of nv, oldest first), each
+  // held for one control period, by the model.
+  void predict(Vec& q, Vec& v, const double* sent, int k);
+
   // The torque history (the one applied now), or none.
   bool has_last() const { return has_last_; }
   const Vec& last() const { return last_; }
