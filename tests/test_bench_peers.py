@@ -194,6 +194,13 @@ def test_the_tsid_environment_path(monkeypatch, tmp_path) -> None:
     assert tsid_env_path() == Path.home() / ".cache" / "jointshield" / "tsid-env"
 
 
+def test_cbfpy_filters_of_one_robot_and_poles_share_one_cbf(panda) -> None:
+    # so CBFpy's jitted safety_filter is compiled once per robot, not once per filter built
+    a, b = CBFpyFilter(panda), CBFpyFilter(js.Robot.load("panda"))
+    assert a.cbf is b.cbf
+    assert CBFpyFilter(panda, rate=2.0 * a.pole.max()).cbf is not a.cbf
+
+
 @pytest.mark.slow
 def test_cbfpy_keeps_the_exponential_barrier_condition_and_agrees_with_cbf_qp(panda) -> None:
     # CBFpy's HOCBF with linear class-K functions p·h is ḧ + 2p ḣ + p² h >= 0, checked here with pin.aba

@@ -15,7 +15,12 @@ default relaxation (``relax_qp=True``: an elastic QP in which the barrier rows, 
 and the effort bounds, penalty 10⁵, may give; the torque is clipped to the effort limits after
 it) and its ``qpax`` solver (tolerance 10⁻³, so the torque strays from the nominal by up to about
 1 % of the effort even where no barrier is active), float64 (``jax_enable_x64``). The first call
-compiles the filter (JAX ``jit``, a few seconds); copies share it.
+compiles the filter (JAX ``jit``, about a second); every filter of the same limits, efforts and
+poles in a process shares one :class:`cbfpy.CBF` (:data:`_CBFS`), so it is compiled once per
+robot and process, not once per control rate or torque-rate clamp the benchmark builds a
+filter for. When this module imports JAX, it also turns off JAX's asynchronous dispatch on the
+CPU: a filter call waits for its torque at once, so running the compiled QP in the calling
+thread, instead of handing it to another and waiting, is the same computation in less time.
 """
 
 from __future__ import annotations
@@ -48,10 +53,17 @@ def has_cbfpy() -> bool:
 def _import_cbfpy() -> Any:
     """``cbfpy``, imported with the CPU settings it recommends (float64, single-threaded Eigen,
     set only if JAX is not imported yet and the variables are unset) and without its warning about them.
+
+    When JAX is not imported yet, it is imported here first with its CPU computations run in the
+    calling thread (``jax_cpu_enable_async_dispatch`` off, set before ``cbfpy``'s import starts
+    the CPU backend, which reads it once).
     """
     if "jax" not in sys.modules:
         os.environ.setdefault("JAX_ENABLE_X64", "1")
         os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+        import jax
+
+        jax.config.update("jax_cpu_enable_async_dispatch", False)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"\[cbfpy\] CPU backend detected")
         import cbfpy
@@ -102,6 +114,37 @@ def _config(robot: Robot, pole: Array) -> Any:
     return ArmConfig()
 
 
+#: The :class:`cbfpy.CBF` of each robot and poles a filter was made for in this process, by
+#: :func:`_cbf_key`. CBFpy's ``safety_filter`` is compiled once per ``CBF`` object, so filters
+#: that share one share its compiled QP.
+_CBFS: dict[tuple[object, ...], Any] = {}
+
+
+def _cbf_key(robot: Robot, pole: Array) -> tuple[object, ...]:
+    """What :func:`_config` builds the CBF of ``robot`` with ``pole`` from: the DoF count, the
+    limited joints, their limits, the effort limits and the poles.
+    """
+    lim = np.flatnonzero(robot.limited)
+    return (
+        robot.nv,
+        tuple(lim.tolist()),
+        tuple(np.asarray(robot.lower, dtype=float)[lim].tolist()),
+        tuple(np.asarray(robot.upper, dtype=float)[lim].tolist()),
+        tuple(np.asarray(robot.effort_limit, dtype=float).tolist()),
+        tuple(np.asarray(pole, dtype=float).tolist()),
+    )
+
+
+def _shared_cbf(robot: Robot, pole: Array) -> Any:
+    """The :class:`cbfpy.CBF` of ``robot`` with ``pole`` (see :func:`_config`), built on first use
+    and then taken from :data:`_CBFS`.
+    """
+    key = _cbf_key(robot, pole)
+    if key not in _CBFS:
+        _CBFS[key] = _import_cbfpy().CBF.from_config(_config(robot, pole))
+    return _CBFS[key]
+
+
 class CBFpyFilter:
     """CBFpy's CBF-QP as a torque filter ``(q, v, tau_nom) -> tau`` for ``robot``.
 
@@ -122,7 +165,6 @@ class CBFpyFilter:
     def __init__(self, robot: Robot, rate: float | Array | None = None) -> None:
         if not has_cbfpy():
             raise ConfigurationError("the CBFpy baseline needs cbfpy and jax: pip install 'jointshield[bench]'")
-        CBF = _import_cbfpy().CBF
         lim = np.flatnonzero(robot.limited)
         if rate is None:
             a_brake = Shield(robot).parameters.brake_acceleration[lim]
@@ -134,7 +176,7 @@ class CBFpyFilter:
         self._model, self._data = robot.model, robot.model.createData()
         self._iq = robot.q_index
         self._eff = np.asarray(robot.effort_limit, dtype=float)
-        self.cbf = CBF.from_config(_config(robot, self.pole))
+        self.cbf = _shared_cbf(robot, self.pole)
 
     def __deepcopy__(self, memo: dict[int, Any]) -> CBFpyFilter:
         other = object.__new__(CBFpyFilter)
