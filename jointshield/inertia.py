@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
@@ -18,7 +20,15 @@ __all__ = ["inverse_mass_matrix", "mass_matrix", "scale_inertias", "symmetric"]
 def symmetric(upper: ArrayLike) -> Array:
     """The symmetric matrix whose upper triangle is that of ``upper`` (a new array)."""
     m = np.asarray(upper)
-    return np.triu(m) + np.triu(m, 1).T
+    return np.where(_upper_triangle(m.shape[-1]), m, m.T)
+
+
+@cache
+def _upper_triangle(n: int) -> NDArray[np.bool_]:
+    """The mask of the upper triangle, diagonal included, of an ``(n, n)`` matrix."""
+    mask = np.triu(np.ones((n, n), dtype=bool))
+    mask.setflags(write=False)
+    return mask
 
 
 def mass_matrix(model: pin.Model, data: pin.Data, q: Array) -> Array:

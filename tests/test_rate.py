@@ -70,6 +70,26 @@ def test_an_unlimited_rate_brakes_in_the_classic_distance() -> None:
     np.testing.assert_allclose(s, v * v / (2 * A), rtol=1e-6)
 
 
+def test_the_soak_start_speed_is_the_largest_the_brake_stops_in_the_distance() -> None:
+    """Each entry of :func:`~jointshield.bench.soak.stoppable_speed` brakes (integrated) within
+    its distance, and a hair more speed does not; at most ``vmax``; zero at no distance."""
+    from jointshield.bench.soak import stoppable_speed
+
+    rng = np.random.default_rng(3)
+    A, J = rng.uniform(5.0, 100.0, 12), rng.uniform(50.0, 2000.0, 12)
+    d, vmax = rng.uniform(0.0, 0.2, 12), rng.uniform(0.5, 3.0, 12)
+    d[:3] = [0.0, -0.1, 10.0]  # no distance, a negative one, one any speed up to vmax stops in
+    v = stoppable_speed(d, A, J, vmax)
+    assert v.shape == (12,) and v[0] == v[1] == 0.0 and v[2] == vmax[2]
+    for k in range(3, 12):
+        assert 0.0 <= v[k] <= vmax[k]
+        assert simulated_brake(v[k], 0.0, A[k], J[k], h=1e-5) <= d[k] + 1e-4
+        if v[k] < vmax[k]:
+            assert simulated_brake(v[k] * 1.01, 0.0, A[k], J[k], h=1e-5) > d[k]
+        scalar = stoppable_speed(d[k], A[k], J[k], vmax[k])
+        assert scalar == v[k]  # each entry bisects on its own, as a scalar call does
+
+
 def test_braking_speed_bound_is_exact_where_the_brake_is_linear() -> None:
     # a' ≤ -A (already braking at A): S = v'²/(2A) exactly; the bound's row then is the tangent
     A, J, dt, d = np.array([20.0]), np.array([500.0]), 1e-3, np.array([0.1])

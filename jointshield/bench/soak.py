@@ -68,6 +68,7 @@ from dataclasses import asdict, dataclass, replace
 from functools import cache
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ..actuator import Actuator, gravity
 from ..controllers import BangBang, GravityCompensation, JointPD
@@ -91,6 +92,8 @@ __all__ = [
     "run_rollouts",
     "scaled_plant",
 ]
+
+Array = NDArray[np.float64]
 
 CONTROLLERS = ("pd_past", "bangbang", "random", "gravity")
 FAULT_PROFILES = ("envelope", "wide")
@@ -268,24 +271,29 @@ def _draw_actuator(seed: int, share: float) -> tuple[bool, float | None]:
     return True, RATE_CUTOFF if u[1] < RATE_FILTER_SHARE else None
 
 
-def stoppable_speed(d: float, a_brake: float, jerk: float, vmax: float) -> float:
+def stoppable_speed(d: ArrayLike, a_brake: ArrayLike, jerk: ArrayLike, vmax: ArrayLike) -> Array:
     """The largest speed [rad/s], at most ``vmax``, from which the rate-limited brake
     (deceleration ``a_brake`` [rad/s²], jerk ``jerk`` [rad/s³]) stops a joint at rest in
     acceleration within ``d`` [rad] (:func:`~jointshield.shield.braking.stopping_distance`, by
-    bisection to 1e-9 of ``vmax``).
+    bisection to 1e-9 of ``vmax``). Elementwise: each entry bisects on its own.
     """
-    lo, hi = 0.0, float(vmax)
-    if d <= 0.0:
-        return 0.0
-    if stopping_distance(np.array(hi), np.array(0.0), np.array(a_brake), np.array(jerk))[0] <= d:
-        return hi
-    while hi - lo > 1e-9 * vmax:
-        mid = 0.5 * (lo + hi)
-        if stopping_distance(np.array(mid), np.array(0.0), np.array(a_brake), np.array(jerk))[0] <= d:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (d, a_brake, jerk, vmax)))
+    shape = args[0].shape
+    d, a, j, top = (x.reshape(-1) for x in args)
+    lo, hi = np.zeros(d.shape), top.copy()
+    zero = np.zeros(d.shape)
+    full = stopping_distance(hi, zero, a, j)[0] <= d
+    searching = (d > 0.0) & ~full
+    while True:
+        searching &= hi - lo > 1e-9 * top
+        if not searching.any():
+            break
+        mid = 0.5 * (lo[searching] + hi[searching])
+        ok = stopping_distance(mid, zero[searching], a[searching], j[searching])[0] <= d[searching]
+        at = np.flatnonzero(searching)
+        lo[at[ok]] = mid[ok]
+        hi[at[~ok]] = mid[~ok]
+    return np.where(d <= 0.0, 0.0, np.where(full, hi, lo)).reshape(shape)
 
 
 def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -299,6 +307,9 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
     vmax = r.speed_limit(1.0)
     v = rng.uniform(-1.0, 1.0, r.nv) * vmax
     band = shield.parameters.band
+    # (DoF, direction, distance, draw): each speed toward a limit, uniform in [-v_max, its bound]
+    # (rng.uniform(lo, hi) is lo + (hi - lo) · rng.random()), drawn here, bounded after the loop
+    toward: list[tuple[int, float, float, float]] = []
     for k, i in enumerate(np.flatnonzero(r.limited)):
         lo, up = r.lower[i], r.upper[i]
         upper = rng.random() < 0.5
@@ -307,8 +318,7 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
         if mode == "inside":
             x = q[r.q_index[i]]
             sign = 1.0 if x > 0.5 * (lo + up) else -1.0
-            d = up - x if sign > 0 else x - lo
-            v[i] = sign * rng.uniform(-vmax[i], _toward_max(shield, ro, int(i), d, lag))
+            toward.append((int(i), sign, up - x if sign > 0 else x - lo, rng.random()))
             continue
         if mode == "near":
             d = band[i] * rng.uniform(0.0, 1.0) ** 2  # biased toward a hair from the limit
@@ -319,23 +329,28 @@ def _start(r: Robot, shield: Shield, ro: Rollout, rng: np.random.Generator) -> t
         else:
             q[r.q_index[i]] = up + rng.uniform(0.0, 0.05) if upper else lo - rng.uniform(0.0, 0.05)
             continue
-        v[i] = sign * rng.uniform(-vmax[i], _toward_max(shield, ro, int(i), d, lag))
+        toward.append((int(i), sign, d, rng.random()))
+    if toward:
+        idx, sign_, dist, draw = (np.array(x) for x in zip(*toward, strict=True))
+        low = -vmax[idx]
+        v[idx] = sign_ * (low + (_toward_max(shield, ro, idx, dist, lag) - low) * draw)
     return q, v
 
 
-def _toward_max(shield: Shield, ro: Rollout, i: int, d: float, lag: float) -> float:
-    """The largest start speed [rad/s] of DoF ``i`` toward a limit ``d`` [rad] away: half the
-    speed full braking stops in ``d`` (behind the rate-limited actuator, the rate-limited brake's
-    of a shield told the rate), half the speed that covers ``d`` in ``lag`` [s], and ``v_max``.
+def _toward_max(shield: Shield, ro: Rollout, i: np.ndarray, d: np.ndarray, lag: float) -> Array:
+    """The largest start speeds [rad/s] of the DoFs ``i`` toward a limit ``d`` [rad] away: half
+    the speed full braking stops in ``d`` (behind the rate-limited actuator, the rate-limited
+    brake's of a shield told the rate), half the speed that covers ``d`` in ``lag`` [s], and
+    ``v_max``.
     """
-    vmax = float(shield.robot.speed_limit(1.0)[i])
-    brake = float(shield.parameters.brake_acceleration[i])
-    jerk = float(shield.parameters.braking_jerk[i])  # inf for a shield not told of a rate limit
-    if ro.rate_limited and math.isfinite(jerk):
-        stop = stoppable_speed(d, brake, jerk, 2.0 * vmax)
-    else:
-        stop = math.sqrt(2.0 * brake * d)
-    return min(vmax, 0.5 * stop, 0.5 * d / lag)
+    vmax = shield.robot.speed_limit(1.0)[i]
+    brake = shield.parameters.brake_acceleration[i]
+    jerk = shield.parameters.braking_jerk[i]  # inf for a shield not told of a rate limit
+    rated = np.isfinite(jerk) & ro.rate_limited
+    stop = np.sqrt(2.0 * brake * d)
+    if rated.any():
+        stop[rated] = stoppable_speed(d[rated], brake[rated], jerk[rated], 2.0 * vmax[rated])
+    return np.minimum(np.minimum(vmax, 0.5 * stop), 0.5 * d / lag)
 
 
 def return_time(shield: Shield, q: np.ndarray, v: np.ndarray) -> float:
